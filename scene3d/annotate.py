@@ -21,6 +21,7 @@ class Annotation:
         instance_id: value of this object in the instance map (1-based).
         asset_name, category: what the object is.
         mask: boolean (H, W) visible pixels.
+        amodal_mask: boolean (H, W) pixels of the full silhouette inside the image.
         bbox_xywh: tight box of ``mask``.
         amodal_bbox_xywh: tight box of the full silhouette, in image coordinates
             (may extend beyond the image when the object is truncated).
@@ -36,6 +37,7 @@ class Annotation:
     asset_name: str
     category: str
     mask: np.ndarray
+    amodal_mask: np.ndarray
     bbox_xywh: tuple[int, int, int, int]
     amodal_bbox_xywh: tuple[int, int, int, int]
     px_count_visib: int
@@ -61,10 +63,30 @@ def visibility_fraction(px_count_visib: int, px_count_all: int) -> float:
     return px_count_visib / px_count_all if px_count_all else 0.0
 
 
+@dataclass(frozen=True, eq=False)
+class Silhouette:
+    """An object's full projection before any occlusion.
+
+    Attributes:
+        mask: boolean (H, W) part of it inside the image.
+        px_count_all: its pixels, including those beyond the image border.
+        bbox_xywh: tight box of all of it in image coordinates (may extend beyond the image).
+    """
+
+    mask: np.ndarray
+    px_count_all: int
+    bbox_xywh: tuple[int, int, int, int]
+
+
+def silhouette(padded_mask: np.ndarray, pad_px: int) -> Silhouette:
+    """The Silhouette of a non-empty mask rendered on a canvas padded by ``pad_px`` per side."""
+    inside = padded_mask[pad_px : padded_mask.shape[0] - pad_px, pad_px : padded_mask.shape[1] - pad_px]
+    return Silhouette(inside.copy(), int(padded_mask.sum()), tight_box(padded_mask, (pad_px, pad_px)))
+
+
 def annotate(
     instances: np.ndarray,
-    amodal_masks_padded: list[np.ndarray],
-    pad_px: int,
+    silhouettes: list[Silhouette],
     names: list[tuple[str, str]],
     poses: list[np.ndarray],
 ) -> list[Annotation]:
@@ -72,34 +94,29 @@ def annotate(
 
     Args:
         instances: exclusive instance map (H, W), object k at value k + 1.
-        amodal_masks_padded: each object's silhouette on the canvas padded by ``pad_px``.
-        pad_px: padding on every side of the image in the padded canvases.
+        silhouettes: each object's full projection.
         names: (asset name, category) per object.
         poses: 4x4 camera-from-object pose per object.
     """
     annotations = []
-    for index, (amodal, (name, category), pose) in enumerate(
-        zip(amodal_masks_padded, names, poses, strict=True)
-    ):
+    for index, (whole, (name, category), pose) in enumerate(zip(silhouettes, names, poses, strict=True)):
         mask = instances == index + 1
         visible = int(mask.sum())
         if visible == 0:
             continue
-        total = int(amodal.sum())
-        rows, cols = mask.shape
-        in_image = int(amodal[pad_px : pad_px + rows, pad_px : pad_px + cols].sum())
         annotations.append(
             Annotation(
                 instance_id=index + 1,
                 asset_name=name,
                 category=category,
                 mask=mask,
+                amodal_mask=whole.mask,
                 bbox_xywh=tight_box(mask),
-                amodal_bbox_xywh=tight_box(amodal, (pad_px, pad_px)),
+                amodal_bbox_xywh=whole.bbox_xywh,
                 px_count_visib=visible,
-                px_count_all=total,
-                visib_fract=visibility_fraction(visible, total),
-                truncation=1.0 - visibility_fraction(in_image, total),
+                px_count_all=whole.px_count_all,
+                visib_fract=visibility_fraction(visible, whole.px_count_all),
+                truncation=1.0 - visibility_fraction(int(whole.mask.sum()), whole.px_count_all),
                 rotation=pose[:3, :3].copy(),
                 translation_m=pose[:3, 3].copy(),
             )

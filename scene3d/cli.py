@@ -12,8 +12,9 @@ from pathlib import Path
 import numpy as np
 
 from scene3d import __version__
-from scene3d.compose import BLENDERS, HolePolicy, OcclusionParams
+from scene3d.compose import BLENDERS, HolePolicy
 from scene3d.errors import InputError
+from scene3d.generate import JobConfig, generate, make_config, read_config
 from scene3d.io import catalog, nyu_labeled
 from scene3d.io.fetch import NYU_LABELED_URL, download
 from scene3d.io.files import check_output_dir, staged_dir, write_bytes_atomic
@@ -22,11 +23,9 @@ from scene3d.io.nyu_raw import read_nyu_raw
 from scene3d.io.objects import UNITS_M, UP_AXES, import_crop, import_mesh
 from scene3d.io.sunrgbd import read_sunrgbd_frame
 from scene3d.io.tum import TUM_INTRINSICS, read_tum_pair, read_tum_sequence
-from scene3d.pipeline import CompositeParams, analyse_scene, make_composite
-from scene3d.placement import PlacementParams
-from scene3d.render import PyrenderRenderer
+from scene3d.pipeline import analyse_scene
 from scene3d.scene import Scene
-from scene3d.writers.dataset import FORMATS, write_dataset
+from scene3d.writers.dataset import FORMATS
 from scene3d.writers.planes import draw_planes, planes_summary
 
 
@@ -35,6 +34,91 @@ def _positive_int(text: str) -> int:
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
     return value
+
+
+def _fraction(text: str) -> float:
+    value = float(text)
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"must be between 0 and 1, got {value}")
+    return value
+
+
+def _add_composite_options(parser: argparse.ArgumentParser) -> None:
+    """Options shared by ``place`` and ``generate``; unset ones keep the config's value."""
+    defaults = JobConfig(scenes=("-",))
+    parser.add_argument(
+        "--formats",
+        help=f"comma-separated annotation formats among {', '.join(FORMATS)} (COCO is always written)",
+    )
+    parser.add_argument(
+        "--blend",
+        choices=sorted(BLENDERS),
+        help="blending: none (plain paste), feather (default), gaussian, poisson (seamless cloning as "
+        "the paper's BL), laplacian (pyramid)",
+    )
+    parser.add_argument(
+        "--upright",
+        type=_fraction,
+        help=f"probability that a mesh stands upright rather than lying in another stable pose "
+        f"(default {defaults.upright})",
+    )
+    parser.add_argument(
+        "--colour-match",
+        type=_fraction,
+        help="tint objects towards the scene's light around them, 0 (off) to 1 "
+        f"(default {defaults.colour_match})",
+    )
+    parser.add_argument(
+        "--hole-policy",
+        choices=[p.value for p in HolePolicy],
+        help="how depth holes occlude objects (default fill: nearest reading)",
+    )
+    parser.add_argument(
+        "--min-visible",
+        type=_fraction,
+        dest="min_visib_fract",
+        help=f"re-draw objects less visible than this share (default {defaults.min_visib_fract})",
+    )
+    parser.add_argument(
+        "--max-overlap",
+        type=_fraction,
+        help="the RSS 2017 occlusion cap: at most this overlap between two objects' silhouettes, as a "
+        "share of the smaller (the paper uses 0.4; default: no cap)",
+    )
+    parser.add_argument(
+        "--shadow",
+        type=_fraction,
+        dest="shadow_strength",
+        help="darkness of the contact shadow under each object, 0 (off) to 1 "
+        f"(default {defaults.shadow_strength})",
+    )
+    parser.add_argument(
+        "--no-sensor-effects",
+        action="store_false",
+        dest="sensor_effects",
+        default=None,
+        help="do not match the background's blur and noise",
+    )
+    parser.add_argument(
+        "--no-previews", action="store_false", dest="previews", default=None, help="write no preview pictures"
+    )
+    parser.add_argument("--seed", type=int, help="random seed; image i uses the seed (SEED, i) (default 0)")
+    parser.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
+
+
+_COMPOSITE_KEYS = (
+    "formats",
+    "blend",
+    "upright",
+    "colour_match",
+    "hole_policy",
+    "min_visib_fract",
+    "max_overlap",
+    "shadow_strength",
+    "sensor_effects",
+    "previews",
+    "seed",
+)
 
 
 def _add_place(commands) -> None:
@@ -50,39 +134,27 @@ def _add_place(commands) -> None:
         "soda_can means all its texture variants (default soda_can)",
     )
     place.add_argument("--images", type=_positive_int, default=1, help="composites to make (default 1)")
-    place.add_argument("--seed", type=int, default=0, help="random seed; image i uses the seed (SEED, i)")
     place.add_argument("--out", type=Path, required=True, help="output folder (must not exist, or be empty)")
-    place.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
-    place.add_argument(
-        "--formats",
-        default="coco",
-        help=f"comma-separated annotation formats among {', '.join(FORMATS)} (COCO is always written)",
+    _add_composite_options(place)
+
+
+def _add_generate(commands) -> None:
+    generate = commands.add_parser(
+        "generate", help="make a dataset over many scenes, in parallel and resumable (see --config)"
     )
-    place.add_argument(
-        "--blend",
-        choices=sorted(BLENDERS),
-        default="feather",
-        help="blending: none (plain paste), feather (default), gaussian, poisson (seamless cloning as "
-        "the paper's BL), laplacian (pyramid)",
+    generate.add_argument("--config", type=Path, help="YAML job file with any of the settings below")
+    generate.add_argument(
+        "--scenes", help="comma-separated scene ids, folders or patterns such as 'nyu_kitchen_*'"
     )
-    place.add_argument(
-        "--upright",
-        type=float,
-        default=0.8,
-        help="probability that a mesh stands upright rather than lying in another stable pose (default 0.8)",
+    generate.add_argument("--objects", dest="assets", help="comma-separated object names (default soda_can)")
+    generate.add_argument("--n", type=_positive_int, dest="images", help="composites to make (default 1)")
+    generate.add_argument(
+        "--per-image", type=_positive_int, dest="objects_per_image", help="objects per composite (default 4)"
     )
-    place.add_argument(
-        "--colour-match",
-        type=float,
-        default=0.3,
-        help="tint objects towards the scene's light around them, 0 (off) to 1 (default 0.3)",
-    )
-    place.add_argument(
-        "--hole-policy",
-        choices=[p.value for p in HolePolicy],
-        default=HolePolicy.FILL.value,
-        help="how depth holes occlude objects (default fill: nearest reading)",
-    )
+    generate.add_argument("--out", type=Path, required=True, help="output folder")
+    generate.add_argument("--workers", type=_positive_int, default=1, help="worker processes (default 1)")
+    generate.add_argument("--resume", action="store_true", help="finish an interrupted job in --out")
+    _add_composite_options(generate)
 
 
 def _add_planes(commands) -> None:
@@ -169,56 +241,55 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--data-dir", type=Path, help="data folder for imported scenes and objects")
     commands = parser.add_subparsers(dest="command", required=True)
     _add_place(commands)
+    _add_generate(commands)
     _add_planes(commands)
     _add_scenes(commands)
     _add_objects(commands)
     return parser
 
 
+def _split(text: str) -> list[str]:
+    return [item.strip() for item in text.split(",") if item.strip()]
+
+
+def _config_values(args: argparse.Namespace, base: dict) -> dict:
+    """``base`` settings overridden by the command-line options that were given."""
+    values = dict(base)
+    for key in (*_COMPOSITE_KEYS, "scenes", "assets", "images", "objects_per_image"):
+        given = getattr(args, key, None)
+        if given is not None:
+            values[key] = _split(given) if key in ("formats", "scenes", "assets") else given
+    return values
+
+
+def _report(summary: dict, out: Path) -> None:
+    print(
+        f"wrote {summary['images']} composite(s) to {out}: {summary['objects_placed']} of "
+        f"{summary['objects_asked']} objects placed, {summary['instances']} visible"
+    )
+    for scene_id, reason in summary["scenes_skipped"].items():
+        print(f"scene3d: skipped {scene_id}: {reason}", file=sys.stderr)
+    for reason, count in summary["shortfall_reasons"].items():
+        print(f"scene3d: {count} image(s) short of objects: {reason}", file=sys.stderr)
+
+
 def _place(args: argparse.Namespace) -> int:
     check_output_dir(args.out, args.overwrite)
-    formats = tuple(f.strip() for f in args.formats.split(",") if f.strip())
-    unknown = sorted(set(formats) - set(FORMATS))
-    if unknown:
-        raise InputError("--formats", f"unknown format(s) {', '.join(unknown)} (use {', '.join(FORMATS)})")
-    scene = catalog.load_scene(args.scene, args.data_dir)
-    assets = catalog.load_objects([n.strip() for n in args.assets.split(",") if n.strip()], args.data_dir)
-    geometry = analyse_scene(scene)
-    if not 0.0 <= args.colour_match <= 1.0:
-        raise InputError("--colour-match", f"must be between 0 and 1, got {args.colour_match}")
-    if not 0.0 <= args.upright <= 1.0:
-        raise InputError("--upright", f"must be between 0 and 1, got {args.upright}")
-    params = CompositeParams(
-        placement=PlacementParams(upright_probability=args.upright),
-        occlusion=OcclusionParams(hole_policy=HolePolicy(args.hole_policy)),
-        colour_match=args.colour_match,
-    )
-    renderer = PyrenderRenderer()
-    composites, seeds = [], []
-    try:
-        for index in range(args.images):
-            rng = np.random.default_rng([args.seed, index])
-            composite = make_composite(
-                scene, geometry, assets, args.objects, rng, renderer, BLENDERS[args.blend](), params
-            )
-            if composite.shortfall_reason:
-                print(f"scene3d: image {index}: {composite.shortfall_reason}", file=sys.stderr)
-            composites.append(composite)
-            seeds.append([args.seed, index])
-    finally:
-        renderer.close()
-    if not any(c.placements for c in composites):
-        raise InputError(scene.scene_id, "no object could be placed on its support surfaces")
-    categories = sorted({a.category for a in assets})
+    values = {"scenes": [args.scene], "assets": _split(args.assets), "images": args.images}
+    config = make_config(_config_values(args, {**values, "objects_per_image": args.objects}), "command line")
     with staged_dir(args.out, args.overwrite) as staging:
-        write_dataset(staging, composites, seeds, categories, f"scene3d place {scene.scene_id}", formats)
-    visible = sum(len(c.annotations) for c in composites)
-    placed = sum(len(c.placements) for c in composites)
-    print(
-        f"wrote {len(composites)} composite(s) of {scene.scene_id} to {args.out}: "
-        f"{placed} objects placed, {visible} visible; gravity {geometry.gravity.source}, "
-        f"{len(geometry.targets)} support surface(s)"
-    )
+        summary = generate(config, staging, overwrite=True, data=args.data_dir)
+        if summary["objects_placed"] == 0:
+            raise InputError(args.scene, "no object could be placed on its support surfaces")
+    _report(summary, args.out)
+    return 0
+
+
+def _generate(args: argparse.Namespace) -> int:
+    base = read_config(args.config) if args.config else {}
+    config = make_config(_config_values(args, base), str(args.config or "command line"))
+    summary = generate(config, args.out, args.workers, args.resume, args.overwrite, args.data_dir)
+    _report(summary, args.out)
     return 0
 
 
@@ -358,6 +429,7 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     handlers = {
         "place": _place,
+        "generate": _generate,
         "planes": _planes,
         "scenes": _scenes,
         "import": _import,

@@ -112,36 +112,6 @@ class Blender(Protocol):
     def blend(self, background_rgb: np.ndarray, layers: list[Layer], instances: np.ndarray) -> np.ndarray: ...
 
 
-def match_colour(
-    background_rgb: np.ndarray, layers: list[Layer], instances: np.ndarray, strength: float, ring_px: int = 12
-) -> list[Layer]:
-    """Layers tinted towards the scene's light around them.
-
-    For each visible object, the per-channel mean of the background in a ring
-    ``ring_px`` wide around its visible pixels (other objects excluded) and the mean
-    of its own visible colour give a gain ``(ring / object) ** strength`` per channel,
-    clipped to [0.5, 2], applied to its colour: 0 leaves objects as rendered, 1 would
-    give them the surroundings' mean colour. Objects with no visible pixel or no ring
-    are unchanged.
-    """
-    if strength == 0:
-        return layers
-    background = background_rgb.astype(np.float32) / 255.0
-    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * ring_px + 1, 2 * ring_px + 1))
-    matched = []
-    for index, layer in enumerate(layers):
-        mine = instances == index + 1
-        ring = (cv2.dilate(mine.astype(np.uint8), kernel) > 0) & (instances == 0)
-        if not mine.any() or not ring.any():
-            matched.append(layer)
-            continue
-        own = layer.rgb[mine].mean(axis=0) + 1e-3
-        around = background[ring].mean(axis=0) + 1e-3
-        gain = np.clip((around / own) ** strength, 0.5, 2.0).astype(np.float32)
-        matched.append(Layer(np.clip(layer.rgb * gain, 0.0, 1.0), layer.alpha))
-    return matched
-
-
 def _paste(
     background_rgb: np.ndarray, layers: list[Layer], instances: np.ndarray, weight: np.ndarray
 ) -> np.ndarray:

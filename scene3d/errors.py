@@ -17,3 +17,7 @@ class InputError(Exception):
         self.where = str(where)
         self.reason = reason
         super().__init__(f"{self.where}: {reason}")
+
+    def __reduce__(self) -> tuple:
+        """Pickle by (where, reason), so the error crosses from worker processes intact."""
+        return (type(self), (self.where, self.reason))

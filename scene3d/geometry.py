@@ -178,9 +178,10 @@ class SupportSurface:
         uv_m = np.asarray(uv_m, dtype=np.float64)
         return self.origin_m + uv_m[..., :1] * self.axis_u + uv_m[..., 1:2] * self.axis_v
 
-    def pixel_on_plane_m(self, u: float, v: float, intrinsics: Intrinsics) -> np.ndarray:
-        """Camera-frame point (3,) where the ray through pixel centre (u, v) meets the plane."""
-        return _rays_to_plane(intrinsics, np.array([[u, v]], dtype=np.float64), self.normal, self.offset_m)[0]
+    def pixels_on_plane_m(self, pixels_uv: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
+        """Camera-frame points (N, 3) where the rays through pixel centres (N, 2) (u = column)
+        meet the plane."""
+        return _rays_to_plane(intrinsics, np.asarray(pixels_uv, dtype=np.float64), self.normal, self.offset_m)
 
     def height_m(self, points_m: np.ndarray) -> np.ndarray:
         """Signed height (...,) of camera-frame points (..., 3) above the plane."""

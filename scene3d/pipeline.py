@@ -8,11 +8,21 @@ The CLI and dataset writers call these functions; nothing here touches files.
 from __future__ import annotations
 
 import math
+from collections import Counter
 from dataclasses import dataclass, field
 
 import numpy as np
+import shapely
 
-from scene3d.annotate import Annotation, annotate
+from scene3d.annotate import Annotation, Silhouette, annotate, silhouette
+from scene3d.appearance import (
+    SensorParams,
+    ShadowParams,
+    contact_shadow,
+    match_colour,
+    match_sensor,
+    sensor_profile,
+)
 from scene3d.camera import Intrinsics
 from scene3d.compose import (
     Blender,
@@ -20,7 +30,6 @@ from scene3d.compose import (
     Layer,
     OcclusionParams,
     composite_depth,
-    match_colour,
     visible_instances,
 )
 from scene3d.errors import InputError
@@ -37,8 +46,15 @@ from scene3d.geometry import (
     support_surfaces,
 )
 from scene3d.objects import ObjectAsset
-from scene3d.placement import Placement, PlacementParams, sample_placements
-from scene3d.render import Lighting, ObjectRender, Renderer
+from scene3d.placement import (
+    Placement,
+    PlacementParams,
+    PlacementSpace,
+    draw_placement,
+    placement_space,
+    shortfall,
+)
+from scene3d.render import Lighting, Renderer
 from scene3d.scene import Scene
 
 
@@ -76,13 +92,29 @@ def analyse_scene(scene: Scene, params: PlaneParams = PlaneParams()) -> SceneGeo
 class CompositeParams:
     """Everything but the inputs that decides a composite.
 
-    ``colour_match`` is the strength of :func:`scene3d.compose.match_colour` (0 = off).
+    Attributes:
+        placement, occlusion: see PlacementParams and OcclusionParams.
+        lighting_intensity: the key light's intensity.
+        colour_match: strength of :func:`scene3d.appearance.match_colour` (0 = off).
+        shadows: contact shadows (strength 0 = off).
+        sensor: blur and noise matched to the background, or None for none.
+        min_visib_fract: an object less visible than this (counting the part beyond the
+            image border as hidden), or one making an earlier object so, is re-drawn.
+        max_overlap: if set, the RSS 2017 paper's occlusion cap: no two objects'
+            silhouettes may overlap by more than this share of the smaller one.
+        rejection_budget: candidates rejected by the two rules above before an image is
+            left with fewer objects than asked.
     """
 
     placement: PlacementParams = field(default_factory=PlacementParams)
     occlusion: OcclusionParams = field(default_factory=OcclusionParams)
     lighting_intensity: float = 2.5
     colour_match: float = 0.3
+    shadows: ShadowParams = field(default_factory=ShadowParams)
+    sensor: SensorParams | None = field(default_factory=SensorParams)
+    min_visib_fract: float = 0.1
+    max_overlap: float | None = None
+    rejection_budget: int = 20
 
 
 @dataclass(frozen=True, eq=False)
@@ -91,15 +123,17 @@ class Composite:
 
     Attributes:
         scene_id: the background scene.
+        intrinsics: its camera.
         rgb: composite colour, uint8 (H, W, 3).
         instances: exclusive instance map, int32 (H, W); 0 = background, k + 1 = placement k.
         depth_m: scene depth with the visible objects in it, float32 (H, W), 0 = no reading.
-        placements: every placed object, visible or not.
+        placements: every placed object.
         annotations: objects with at least one visible pixel.
         shortfall_reason: why fewer objects than asked were placed, else None.
     """
 
     scene_id: str
+    intrinsics: Intrinsics
     rgb: np.ndarray
     instances: np.ndarray
     depth_m: np.ndarray
@@ -108,29 +142,128 @@ class Composite:
     shortfall_reason: str | None
 
 
-def canvas_padding_px(intrinsics: Intrinsics, placements: tuple[Placement, ...]) -> int:
-    """Padding (pixels per side) that holds every object's whole projection on the canvas."""
-    overflow = 0.0
-    for placement in placements:
-        vertices = placement.asset.mesh.vertices @ placement.pose[:3, :3].T + placement.pose[:3, 3]
-        uv = intrinsics.project(vertices[vertices[:, 2] > 1e-3])
-        overflow = max(
-            overflow,
-            -uv[:, 0].min(),
-            -uv[:, 1].min(),
-            uv[:, 0].max() - (intrinsics.width - 1),
-            uv[:, 1].max() - (intrinsics.height - 1),
-        )
+@dataclass(frozen=True, eq=False)
+class RenderedObject:
+    """A placement rendered alone, cropped to the image.
+
+    Attributes:
+        placement: what was rendered.
+        layer: its colour and coverage (H, W).
+        depth_m: float32 (H, W) z-depth, 0 where absent.
+        silhouette: its full projection, including any part beyond the image.
+    """
+
+    placement: Placement
+    layer: Layer
+    depth_m: np.ndarray
+    silhouette: Silhouette
+
+
+def canvas_padding_px(intrinsics: Intrinsics, placement: Placement) -> int:
+    """Padding (pixels per side) that holds an object's whole projection on the canvas."""
+    vertices = placement.asset.mesh.vertices @ placement.pose[:3, :3].T + placement.pose[:3, 3]
+    uv = intrinsics.project(vertices[vertices[:, 2] > 1e-3])
+    overflow = max(
+        0.0,
+        -uv[:, 0].min(),
+        -uv[:, 1].min(),
+        uv[:, 0].max() - (intrinsics.width - 1),
+        uv[:, 1].max() - (intrinsics.height - 1),
+    )
     return min(math.ceil(overflow) + 2, max(intrinsics.width, intrinsics.height))
 
 
-def render_placements(
-    intrinsics: Intrinsics, placements: tuple[Placement, ...], renderer: Renderer, lighting: Lighting
-) -> tuple[list[ObjectRender], int]:
-    """Each placement rendered alone on a padded canvas, and the padding used."""
-    pad = canvas_padding_px(intrinsics, placements)
-    canvas = intrinsics.padded(pad)
-    return [renderer.render(canvas, p.asset, p.pose, lighting) for p in placements], pad
+def render_object(
+    intrinsics: Intrinsics, placement: Placement, renderer: Renderer, lighting: Lighting
+) -> RenderedObject:
+    """A placement rendered alone on a canvas padded to hold all of it, then cropped."""
+    pad = canvas_padding_px(intrinsics, placement)
+    render = renderer.render(intrinsics.padded(pad), placement.asset, placement.pose, lighting)
+    crop = (slice(pad, pad + intrinsics.height), slice(pad, pad + intrinsics.width))
+    whole = silhouette(render.mask, pad) if render.mask.any() else None
+    if whole is None:
+        whole = Silhouette(np.zeros((intrinsics.height, intrinsics.width), bool), 0, (0, 0, 0, 0))
+    return RenderedObject(placement, Layer(render.rgb[crop], render.alpha[crop]), render.depth_m[crop], whole)
+
+
+def overlap_share(a: np.ndarray, b: np.ndarray) -> float:
+    """``|a & b| / min(|a|, |b|)`` of two boolean masks (0 when either is empty), as in RSS 2017."""
+    smaller = min(int(a.sum()), int(b.sum()))
+    return float((a & b).sum()) / smaller if smaller else 0.0
+
+
+def _rejection(
+    objects: list[RenderedObject], scene_depth_m: np.ndarray, params: CompositeParams
+) -> str | None:
+    """Why the last of ``objects`` may not join the others, or None if it may."""
+    candidate = objects[-1]
+    if params.max_overlap is not None and any(
+        overlap_share(candidate.silhouette.mask, o.silhouette.mask) > params.max_overlap for o in objects[:-1]
+    ):
+        return f"overlapping another object by more than {params.max_overlap:.0%}"
+    instances = visible_instances(scene_depth_m, [o.depth_m for o in objects], params.occlusion)
+    counts = np.bincount(instances.ravel(), minlength=len(objects) + 1)
+    for index, rendered in enumerate(objects):
+        total = rendered.silhouette.px_count_all
+        if total == 0 or counts[index + 1] < params.min_visib_fract * total:
+            return f"under {params.min_visib_fract:.0%} visible"
+    return None
+
+
+def _accepted_objects(
+    scene: Scene,
+    space: PlacementSpace,
+    assets: list[ObjectAsset],
+    count: int,
+    rng: np.random.Generator,
+    renderer: Renderer,
+    lighting: Lighting,
+    params: CompositeParams,
+) -> tuple[list[RenderedObject], str | None]:
+    """Objects placed and rendered one at a time, each kept only if the visibility and
+    overlap rules still hold for all; and why fewer than ``count`` were kept, if so."""
+    if not space.surfaces or not assets:
+        return [], "no support surface" if not space.surfaces else "no objects to place"
+    accepted: list[RenderedObject] = []
+    rejected: Counter[str] = Counter()
+    while len(accepted) < count:
+        placed = tuple(o.placement for o in accepted)
+        asset, placement = draw_placement(space, assets, rng, params.placement, placed)
+        if placement is None:
+            return accepted, shortfall(len(accepted), count, asset, params.placement)
+        candidate = render_object(scene.intrinsics, placement, renderer, lighting)
+        reason = _rejection([*accepted, candidate], scene.depth_m, params)
+        if reason is None:
+            accepted.append(candidate)
+            continue
+        rejected[reason] += 1
+        if rejected.total() >= params.rejection_budget:
+            reasons = ", ".join(f"{n} {why}" for why, n in sorted(rejected.items()))
+            return accepted, (
+                f"placed {len(accepted)} of {count}: {rejected.total()} candidates rejected ({reasons})"
+            )
+    return accepted, None
+
+
+def _shadow_light(
+    shape: tuple[int, int], space: PlacementSpace, objects: list[RenderedObject], params: ShadowParams
+) -> np.ndarray:
+    """Light factor (H, W) in (0, 1] of all objects' contact shadows on their surfaces."""
+    light = np.ones(shape, np.float32)
+    for rendered in objects:
+        placement = rendered.placement
+        surface = space.surfaces[placement.surface_index]
+        vertices = placement.asset.mesh.vertices @ placement.pose[:3, :3].T + placement.pose[:3, 3]
+        footprint = shapely.MultiPoint(surface.to_plane_uv(vertices)).convex_hull
+        light *= contact_shadow(
+            shape,
+            space.pixel_indices[placement.surface_index],
+            space.pixel_uv_m[placement.surface_index],
+            footprint,
+            params.falloff_m(placement.footprint_radius_m),
+            params.strength,
+        )
+    return light
 
 
 def make_composite(
@@ -142,31 +275,38 @@ def make_composite(
     renderer: Renderer,
     blender: Blender = FeatherBlender(),
     params: CompositeParams = CompositeParams(),
+    space: PlacementSpace | None = None,
 ) -> Composite:
-    """Place ``count`` objects on the scene's support surfaces and composite them."""
-    result = sample_placements(scene, list(geometry.targets), assets, count, rng, params.placement)
+    """Place ``count`` objects on the scene's support surfaces and composite them.
+
+    ``space`` is the scene's placement space over ``geometry.targets`` (built here if not
+    given; pass it to reuse it across images).
+    """
+    if space is None:
+        space = placement_space(scene, geometry.targets, params.placement.clearance_m)
     lighting = Lighting(key_direction=tuple(geometry.gravity.down), key_intensity=params.lighting_intensity)
-    renders, pad = render_placements(scene.intrinsics, result.placements, renderer, lighting)
-    h, w = scene.depth_m.shape
-    crop = (slice(pad, pad + h), slice(pad, pad + w))
-    depths = [r.depth_m[crop] for r in renders]
+    objects, reason = _accepted_objects(scene, space, assets, count, rng, renderer, lighting, params)
+    depths = [o.depth_m for o in objects]
     instances = visible_instances(scene.depth_m, depths, params.occlusion)
-    layers = [Layer(r.rgb[crop], r.alpha[crop]) for r in renders]
-    layers = match_colour(scene.rgb, layers, instances, params.colour_match)
-    rgb = blender.blend(scene.rgb, layers, instances)
+    light = _shadow_light(instances.shape, space, objects, params.shadows)
+    background = np.clip(np.round(scene.rgb * light[..., None]), 0, 255).astype(np.uint8)
+    layers = match_colour(background, [o.layer for o in objects], instances, params.colour_match)
+    if params.sensor is not None:
+        layers = match_sensor(layers, instances, sensor_profile(scene.rgb), rng, params.sensor)
+    placements = tuple(o.placement for o in objects)
     annotations = annotate(
         instances,
-        [r.mask for r in renders],
-        pad,
-        [(p.asset.name, p.asset.category) for p in result.placements],
-        [p.pose for p in result.placements],
+        [o.silhouette for o in objects],
+        [(p.asset.name, p.asset.category) for p in placements],
+        [p.pose for p in placements],
     )
     return Composite(
         scene.scene_id,
-        rgb,
+        scene.intrinsics,
+        blender.blend(background, layers, instances),
         instances,
         composite_depth(scene.depth_m, instances, depths),
-        result.placements,
+        placements,
         tuple(annotations),
-        result.shortfall_reason,
+        reason,
     )

@@ -50,6 +50,7 @@ class Placement:
         pose: 4x4 camera-from-object transform (OpenCV camera frame, metres).
         surface_index: index into the surfaces list the object stands on.
         footprint_radius_m: radius of its footprint disc as it rests (upright or lying).
+        height_m: its height above the surface as it rests.
         base_uv_m: base centre in that surface's plane coordinates.
         yaw_rad: rotation about the surface normal from the plane's u axis.
     """
@@ -60,6 +61,7 @@ class Placement:
     base_uv_m: np.ndarray
     yaw_rad: float
     footprint_radius_m: float
+    height_m: float
 
 
 @dataclass(frozen=True)
@@ -99,12 +101,55 @@ class _Obstacles:
         return bool(near) and bool(np.any(self.heights_m[near] < height_m))
 
 
-def _obstacles(points_m: np.ndarray, surface: SupportSurface, clearance_m: float, top_m: float) -> _Obstacles:
+def _obstacles(points_m: np.ndarray, surface: SupportSurface, clearance_m: float) -> _Obstacles:
     heights = surface.height_m(points_m)
-    above = (heights > clearance_m) & (heights < top_m)
+    above = heights > clearance_m
     if not np.any(above):
         return _Obstacles(None, np.zeros(0))
     return _Obstacles(cKDTree(surface.to_plane_uv(points_m[above])), heights[above])
+
+
+@dataclass(frozen=True, eq=False)
+class PlacementSpace:
+    """Where objects may stand in one scene; built once per scene and reused for every image.
+
+    Attributes:
+        surfaces: the target support surfaces.
+        pixel_indices: per surface, the flat image indices (N,) of its mask pixels.
+        pixel_uv_m: per surface, plane coordinates (N, 2) where those pixels' rays meet it.
+        obstacles: per surface, the scene points more than ``clearance_m`` above it.
+    """
+
+    surfaces: tuple[SupportSurface, ...]
+    pixel_indices: tuple[np.ndarray, ...]
+    pixel_uv_m: tuple[np.ndarray, ...]
+    obstacles: tuple[_Obstacles, ...]
+
+    @property
+    def pixel_offsets(self) -> np.ndarray:
+        """Cumulative pixel counts (len(surfaces) + 1,) for drawing one pixel over all surfaces."""
+        return np.cumsum([0] + [len(p) for p in self.pixel_indices])
+
+
+def placement_space(
+    scene: Scene, surfaces: list[SupportSurface] | tuple[SupportSurface, ...], clearance_m: float = 0.02
+) -> PlacementSpace:
+    """The placement space of ``scene`` over ``surfaces``; ``clearance_m`` as in PlacementParams."""
+    points, usable = scene_points(scene)
+    points = points[usable]
+    pixel_indices, pixel_uv = [], []
+    for surface in surfaces:
+        flat = np.flatnonzero(surface.mask)
+        rows, cols = np.divmod(flat, scene.intrinsics.width)
+        on_plane = surface.pixels_on_plane_m(np.stack([cols, rows], axis=1), scene.intrinsics)
+        pixel_indices.append(flat)
+        pixel_uv.append(surface.to_plane_uv(on_plane))
+    return PlacementSpace(
+        tuple(surfaces),
+        tuple(pixel_indices),
+        tuple(pixel_uv),
+        tuple(_obstacles(points, s, clearance_m) for s in surfaces),
+    )
 
 
 def _choose_rest(asset: ObjectAsset, rng: np.random.Generator, upright_probability: float) -> RestingPose:
@@ -116,68 +161,103 @@ def _choose_rest(asset: ObjectAsset, rng: np.random.Generator, upright_probabili
     return poses[1 + int(rng.choice(len(weights), p=weights / weights.sum()))]
 
 
+def _collides(
+    space: PlacementSpace,
+    other: Placement,
+    surface: SupportSurface,
+    base_m: np.ndarray,
+    radius_m: float,
+    height_m: float,
+    margin_m: float,
+) -> bool:
+    """Whether an object standing on ``surface`` at ``base_m`` (camera frame), within the
+    upright cylinder of ``radius_m`` and ``height_m``, would meet ``other``'s cylinder
+    (each kept ``margin_m`` apart), on the same surface or another one."""
+    other_base = space.surfaces[other.surface_index].from_plane_uv(other.base_uv_m)
+    rise = float(surface.height_m(other_base))
+    if rise >= height_m + margin_m or rise + other.height_m <= -margin_m:
+        return False
+    across = other_base - base_m
+    across = across - (across @ surface.normal) * surface.normal
+    return bool(np.linalg.norm(across) < radius_m + other.footprint_radius_m + margin_m)
+
+
+def _place_one(
+    space: PlacementSpace,
+    asset: ObjectAsset,
+    rng: np.random.Generator,
+    params: PlacementParams,
+    placed: list[Placement],
+) -> Placement | None:
+    """One placement of ``asset`` clear of the scene and of ``placed``, or None after the attempts."""
+    rest = _choose_rest(asset, rng, params.upright_probability)
+    radius = rest.footprint_radius_m + params.margin_m
+    offsets = space.pixel_offsets
+    for _ in range(params.attempts_per_object):
+        draw = int(rng.integers(offsets[-1]))
+        index = int(np.searchsorted(offsets, draw, side="right") - 1)
+        surface = space.surfaces[index]
+        uv = space.pixel_uv_m[index][draw - offsets[index]]
+        if asset.is_sprite:
+            jitter = np.radians(params.sprite_yaw_jitter_deg)
+            yaw = facing_yaw(surface, uv) + float(rng.uniform(-jitter, jitter))
+        else:
+            yaw = float(rng.uniform(0.0, 2.0 * np.pi))
+        if not surface.polygon.contains(shapely.Point(uv).buffer(radius, 32)):
+            continue
+        if space.obstacles[index].blocks(uv, radius, rest.height_m + params.margin_m):
+            continue
+        base = surface.from_plane_uv(uv)
+        if any(
+            _collides(space, other, surface, base, radius, rest.height_m, params.margin_m) for other in placed
+        ):
+            continue
+        pose = upright_pose(surface, uv, yaw) @ rest.transform
+        return Placement(asset, pose, index, uv, yaw, rest.footprint_radius_m, rest.height_m)
+    return None
+
+
+def shortfall(placed: int, asked: int, asset: ObjectAsset, params: PlacementParams) -> str:
+    """The reason recorded when no free spot was found for the next object."""
+    attempts = params.attempts_per_object
+    return f"placed {placed} of {asked}: no free spot for {asset.name} after {attempts} attempts"
+
+
+def draw_placement(
+    space: PlacementSpace,
+    assets: list[ObjectAsset],
+    rng: np.random.Generator,
+    params: PlacementParams,
+    placed: tuple[Placement, ...],
+) -> tuple[ObjectAsset, Placement | None]:
+    """One asset drawn uniformly and its placement clear of ``placed`` (None if no spot was found)."""
+    asset = assets[int(rng.integers(len(assets)))]
+    return asset, _place_one(space, asset, rng, params, list(placed))
+
+
 def sample_placements(
-    scene: Scene,
-    surfaces: list[SupportSurface],
+    space: PlacementSpace,
     assets: list[ObjectAsset],
     count: int,
     rng: np.random.Generator,
     params: PlacementParams = PlacementParams(),
 ) -> PlacementResult:
-    """Place ``count`` objects (assets drawn uniformly) on ``surfaces``.
+    """Place ``count`` objects (assets drawn uniformly) in ``space``.
 
     Base centres are drawn uniformly over the surfaces' image pixels, as the RSS 2017
     paper's SP positions are, so nearby surfaces get as many objects as they show.
-    Every footprint lies inside its surface polygon, overlaps no earlier footprint,
+    Every footprint lies inside its surface polygon, overlaps no other footprint,
     and contains no scene point between ``clearance_m`` and the object's height
     (plus margin) above the surface.
     """
     if count <= 0:
         return PlacementResult((), None)
-    if not surfaces or not assets:
-        return PlacementResult((), "no support surface" if not surfaces else "no objects to place")
-    points, usable = scene_points(scene)
-    points = points[usable]
-    top = max(rest.height_m for asset in assets for rest in asset.resting_poses) + params.margin_m
-    obstacles = [_obstacles(points, s, params.clearance_m, top) for s in surfaces]
-    pixels = [np.flatnonzero(s.mask) for s in surfaces]
-    offsets = np.cumsum([0] + [len(p) for p in pixels])
-    width = scene.intrinsics.width
-    placed: list[Placement] = []
+    if not space.surfaces or not assets:
+        return PlacementResult((), "no support surface" if not space.surfaces else "no objects to place")
+    placed: tuple[Placement, ...] = ()
     for _ in range(count):
-        asset = assets[int(rng.integers(len(assets)))]
-        rest = _choose_rest(asset, rng, params.upright_probability)
-        radius = rest.footprint_radius_m + params.margin_m
-        placement = None
-        for _ in range(params.attempts_per_object):
-            draw = int(rng.integers(offsets[-1]))
-            index = int(np.searchsorted(offsets, draw, side="right") - 1)
-            surface = surfaces[index]
-            row, col = divmod(int(pixels[index][draw - offsets[index]]), width)
-            uv = surface.to_plane_uv(surface.pixel_on_plane_m(col, row, scene.intrinsics))
-            if asset.is_sprite:
-                jitter = np.radians(params.sprite_yaw_jitter_deg)
-                yaw = facing_yaw(surface, uv) + float(rng.uniform(-jitter, jitter))
-            else:
-                yaw = float(rng.uniform(0.0, 2.0 * np.pi))
-            if not surface.polygon.contains(shapely.Point(uv).buffer(radius, 32)):
-                continue
-            if obstacles[index].blocks(uv, radius, rest.height_m + params.margin_m):
-                continue
-            if any(
-                other.surface_index == index
-                and np.linalg.norm(other.base_uv_m - uv) < radius + other.footprint_radius_m + params.margin_m
-                for other in placed
-            ):
-                continue
-            pose = upright_pose(surface, uv, yaw) @ rest.transform
-            placement = Placement(asset, pose, index, uv, yaw, rest.footprint_radius_m)
-            break
+        asset, placement = draw_placement(space, assets, rng, params, placed)
         if placement is None:
-            return PlacementResult(
-                tuple(placed),
-                f"placed {len(placed)} of {count}: no free spot for {asset.name} after "
-                f"{params.attempts_per_object} attempts",
-            )
-        placed.append(placement)
-    return PlacementResult(tuple(placed), None)
+            return PlacementResult(placed, shortfall(len(placed), count, asset, params))
+        placed = (*placed, placement)
+    return PlacementResult(placed, None)

@@ -3,7 +3,7 @@ from hypothesis import given
 from hypothesis.extra import numpy as hnp
 from pycocotools import mask as mask_utils
 
-from scene3d.annotate import annotate, tight_box, visibility_fraction
+from scene3d.annotate import annotate, silhouette, tight_box, visibility_fraction
 from scene3d.writers.coco import MIN_VISIB_FRACT, coco_annotation, encode_rle
 
 
@@ -22,18 +22,19 @@ def test_amodal_box_counts_the_off_image_part() -> None:
     instances[1:3, 0:2] = 1
     amodal = np.zeros((4 + 4, 6 + 4), bool)  # padded by 2 pixels per side
     amodal[3:5, 0:4] = True  # image columns -2..1: half of it is off the image
-    (annotation,) = annotate(instances, [amodal], 2, [("can_0", "can")], [np.eye(4)])
+    (annotation,) = annotate(instances, [silhouette(amodal, 2)], [("can_0", "can")], [np.eye(4)])
     assert annotation.bbox_xywh == (0, 1, 2, 2)
     assert annotation.amodal_bbox_xywh == (-2, 1, 4, 2)
     assert annotation.px_count_all == 8
     assert annotation.visib_fract == 0.5
     assert annotation.truncation == 0.5
+    np.testing.assert_array_equal(annotation.amodal_mask, amodal[2:6, 2:8])
 
 
 def test_fully_hidden_objects_get_no_annotation() -> None:
     instances = np.zeros((4, 6), np.int32)
     amodal = np.ones((4, 6), bool)
-    assert annotate(instances, [amodal], 0, [("can_0", "can")], [np.eye(4)]) == []
+    assert annotate(instances, [silhouette(amodal, 0)], [("can_0", "can")], [np.eye(4)]) == []
     assert visibility_fraction(0, 0) == 0.0
 
 
@@ -45,7 +46,9 @@ def test_barely_visible_objects_are_flagged_ignore_in_coco() -> None:
     amodal_small[0:5, 0:5] = True  # 1 of 25 pixels visible
     amodal_full[5:9, 5:9] = True
     names = [("a", "thing"), ("b", "thing")]
-    hidden, seen = annotate(instances, [amodal_small, amodal_full], 0, names, [np.eye(4)] * 2)
+    hidden, seen = annotate(
+        instances, [silhouette(amodal_small, 0), silhouette(amodal_full, 0)], names, [np.eye(4)] * 2
+    )
     low = coco_annotation(hidden, 1, 0, 1, MIN_VISIB_FRACT)
     high = coco_annotation(seen, 2, 0, 1, MIN_VISIB_FRACT)
     assert (low["ignore"], low["iscrowd"], low["visib_fract"]) == (True, 1, 0.04)

@@ -18,7 +18,6 @@ from scene3d.compose import (
     PoissonBlender,
     composite_depth,
     fill_depth_holes,
-    match_colour,
     visible_instances,
 )
 
@@ -137,19 +136,3 @@ def test_poisson_cloning_of_the_background_itself_changes_nothing() -> None:
     same = Layer(background.astype(np.float32) / 255.0, np.ones((60, 80), np.float32))
     out = PoissonBlender().blend(background, [same], instances)
     assert np.abs(out.astype(int) - background.astype(int)).max() <= 2
-
-
-def test_colour_match_moves_an_object_towards_its_surroundings() -> None:
-    background = np.zeros((40, 40, 3), np.uint8)
-    background[...] = (200, 150, 100)
-    instances = np.zeros((40, 40), np.int32)
-    instances[10:30, 10:30] = 1
-    grey = Layer(np.full((40, 40, 3), 0.5, np.float32), np.ones((40, 40), np.float32))
-    (unchanged,) = match_colour(background, [grey], instances, 0.0)
-    assert unchanged is grey
-    (full,) = match_colour(background, [grey], instances, 1.0)
-    np.testing.assert_allclose(full.rgb[20, 20], np.array([200, 150, 100]) / 255.0, atol=1e-3)
-    (partial,) = match_colour(background, [grey], instances, 0.3)
-    expected = 0.5 * ((np.array([200, 150, 100]) / 255.0 + 1e-3) / (0.5 + 1e-3)) ** 0.3
-    np.testing.assert_allclose(partial.rgb[20, 20], expected, atol=1e-4)
-    np.testing.assert_array_equal(partial.alpha, grey.alpha)

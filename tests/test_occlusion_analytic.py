@@ -7,7 +7,7 @@ import numpy as np
 from scene3d.annotate import tight_box
 from scene3d.compose import OcclusionParams, visible_instances
 from scene3d.library import soda_can
-from scene3d.pipeline import render_placements
+from scene3d.pipeline import render_object
 from scene3d.placement import Placement
 from scene3d.render import Lighting
 from scene3d.scene import Scene
@@ -27,11 +27,10 @@ def test_can_behind_the_table_edge_is_partly_hidden(renderer) -> None:
     scene = Scene("analytic", rgb, hits.depth_m, NYU, gravity=np.array([0.0, 1.0, 0.0]))
     can = soda_can()
     pose = upright_at((0.05, 0.3, 0.9))
-    placement = Placement(can, pose, 0, np.zeros(2), 0.0, can.footprint_radius_m)
-    renders, pad = render_placements(NYU, (placement,), renderer, Lighting())
-    depth = renders[0].depth_m[pad : pad + 480, pad : pad + 640]
-    instances = visible_instances(scene.depth_m, [depth], OcclusionParams())
-    ours = (instances == 1).sum() / renders[0].mask.sum()
+    placement = Placement(can, pose, 0, np.zeros(2), 0.0, can.footprint_radius_m, can.height_m)
+    rendered = render_object(NYU, placement, renderer, Lighting())
+    instances = visible_instances(scene.depth_m, [rendered.depth_m], OcclusionParams())
+    ours = (instances == 1).sum() / rendered.silhouette.px_count_all
 
     # independent: the first surface hit along each pixel ray, with and without the scene
     placed = can.mesh.copy()

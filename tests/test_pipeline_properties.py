@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import shapely
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -49,22 +50,36 @@ def test_composite_invariants(renderer, seed: int, count: int, name: str) -> Non
         readings = annotation.mask & scene.valid_depth
         object_depth = composite.depth_m[readings]
         assert np.all(object_depth <= scene.depth_m[readings] + tolerance[readings])
-    # the background is untouched outside visible objects
-    outside = composite.instances == 0
-    np.testing.assert_array_equal(composite.rgb[outside], scene.rgb[outside])
-    # every placed object rests on its surface (its lowest point on the plane, nothing below it),
-    # its footprint inside the surface, and no two footprints overlap
-    for index, placement in enumerate(composite.placements):
+    # outside visible objects the background changes only on the support surfaces (contact
+    # shadows), and only darker
+    changed = np.any(composite.rgb != scene.rgb, axis=2) & (composite.instances == 0)
+    surfaces = np.any([s.mask for s in geometry.targets], axis=0)
+    assert not np.any(changed & ~surfaces)
+    assert np.all(composite.rgb[changed] <= scene.rgb[changed])
+    # every placed object is at least 10% visible, counting any part beyond the image as hidden
+    assert len(composite.annotations) == len(composite.placements)
+    assert all(a.visib_fract >= 0.1 for a in composite.annotations)
+    # every placed object rests on its surface (its lowest point on the plane, nothing below it)
+    # with its footprint inside the surface; no two objects' bounding cylinders (about the
+    # gravity axis through their base) intersect, on one surface or across surfaces
+    up = -geometry.gravity.down
+    cylinders = []
+    for placement in composite.placements:
         surface = geometry.targets[placement.surface_index]
         vertices = placement.asset.mesh.vertices @ placement.pose[:3, :3].T + placement.pose[:3, 3]
         heights = surface.height_m(vertices)
         assert abs(heights.min()) < 1e-6
-        uv = surface.to_plane_uv(vertices)
-        assert np.linalg.norm(uv - placement.base_uv_m, axis=1).max() <= placement.footprint_radius_m + 1e-6
-        for other in composite.placements[:index]:
-            if other.surface_index == placement.surface_index:
-                gap = np.linalg.norm(other.base_uv_m - placement.base_uv_m)
-                assert gap >= other.footprint_radius_m + placement.footprint_radius_m
+        assert surface.polygon.contains(shapely.MultiPoint(surface.to_plane_uv(vertices)).convex_hull)
+        base = surface.from_plane_uv(placement.base_uv_m)
+        radial = vertices - base - np.outer((vertices - base) @ up, up)
+        cylinders.append((base, np.linalg.norm(radial, axis=1).max(), (vertices - base) @ up))
+    for i, (base_a, radius_a, rise_a) in enumerate(cylinders):
+        for base_b, radius_b, rise_b in cylinders[:i]:
+            offset = base_b - base_a
+            apart = np.linalg.norm(offset - (offset @ up) * up) >= radius_a + radius_b
+            lift = offset @ up
+            stacked = lift + rise_b.min() >= rise_a.max() or lift + rise_b.max() <= rise_a.min()
+            assert apart or stacked
 
 
 @pytest.mark.parametrize("name", ["room", "demo_kitchen_0001"])

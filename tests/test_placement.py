@@ -9,7 +9,7 @@ import shapely
 from scene3d.library import cereal_box, soda_can
 from scene3d.objects import sprite_asset
 from scene3d.pipeline import analyse_scene
-from scene3d.placement import PlacementParams, sample_placements, upright_pose
+from scene3d.placement import PlacementParams, placement_space, sample_placements, upright_pose
 from scene3d.scene import Scene
 from scene3d.synthetic import box, raycast
 
@@ -39,7 +39,7 @@ def test_cans_stand_on_the_table_or_the_crate_never_through_it() -> None:
     # the table top and the crate's top (0.12 m^2) are both support surfaces
     assert sorted(round(1.4 - s.camera_height_m, 2) for s in geometry.targets) == [0.75, 0.95]
     can = soda_can()
-    result = sample_placements(scene, list(geometry.targets), [can], 25, np.random.default_rng(1))
+    result = sample_placements(placement_space(scene, geometry.targets), [can], 25, np.random.default_rng(1))
     assert len(result.placements) >= 15
     table, crate = shapely.box(-0.6, 1.0, 0.5, 1.8), shapely.box(-0.3, 1.2, 0.1, 1.5)
     heights = []
@@ -58,17 +58,24 @@ def test_cans_stand_on_the_table_or_the_crate_never_through_it() -> None:
 def test_a_full_table_reports_its_shortfall() -> None:
     scene = room_with_crate()
     geometry = analyse_scene(scene)
-    result = sample_placements(scene, list(geometry.targets), [soda_can()], 400, np.random.default_rng(2))
+    result = sample_placements(
+        placement_space(scene, geometry.targets), [soda_can()], 400, np.random.default_rng(2)
+    )
     assert 20 < len(result.placements) < 400
     assert result.shortfall_reason.startswith(f"placed {len(result.placements)} of 400")
 
 
 def test_nothing_to_place_on() -> None:
     scene = room_with_crate()
-    assert sample_placements(scene, [], [soda_can()], 3, np.random.default_rng(0)).shortfall_reason == (
-        "no support surface"
+    assert sample_placements(
+        placement_space(scene, []), [soda_can()], 3, np.random.default_rng(0)
+    ).shortfall_reason == ("no support surface")
+    assert (
+        sample_placements(
+            placement_space(scene, []), [soda_can()], 0, np.random.default_rng(0)
+        ).shortfall_reason
+        is None
     )
-    assert sample_placements(scene, [], [soda_can()], 0, np.random.default_rng(0)).shortfall_reason is None
 
 
 def test_upright_pose_is_a_rotation_about_the_normal() -> None:
@@ -90,7 +97,7 @@ def test_sprites_face_the_camera() -> None:
     rgba = np.zeros((60, 40, 4), np.uint8)
     rgba[..., 3] = 255
     card = sprite_asset("card", "card", rgba, 0.15)
-    result = sample_placements(scene, list(geometry.targets), [card], 8, np.random.default_rng(4))
+    result = sample_placements(placement_space(scene, geometry.targets), [card], 8, np.random.default_rng(4))
     assert len(result.placements) == 8
     for placement in result.placements:
         printed_side = -placement.pose[:3, 1]
@@ -120,7 +127,7 @@ def test_upright_probability(upright: float, expect_upright: bool) -> None:
     geometry = analyse_scene(scene)
     params = PlacementParams(upright_probability=upright)
     result = sample_placements(
-        scene, list(geometry.targets), [cereal_box(1)], 6, np.random.default_rng(3), params
+        placement_space(scene, geometry.targets), [cereal_box(1)], 6, np.random.default_rng(3), params
     )
     assert result.placements
     for placement in result.placements:

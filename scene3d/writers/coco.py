@@ -14,26 +14,25 @@ and ``depth_file``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 from pycocotools import mask as mask_utils
 
 from scene3d.annotate import Annotation
 
 
-@dataclass(frozen=True)
-class CocoImage:
-    """One image entry: its files (relative to the dataset root) and provenance."""
-
-    image_id: int
-    file_name: str
-    instances_file: str
-    depth_file: str
-    width: int
-    height: int
-    scene_id: str
-    seed: list[int]
+def coco_image(index: int, width: int, height: int, scene_id: str, seed: list[int]) -> dict:
+    """The COCO image entry of dataset image ``index`` (its files are named by the index)."""
+    stem = f"{index:06d}.png"
+    return {
+        "id": index,
+        "file_name": f"images/{stem}",
+        "width": width,
+        "height": height,
+        "scene_id": scene_id,
+        "seed": seed,
+        "instances_file": f"instances/{stem}",
+        "depth_file": f"depth/{stem}",
+    }
 
 
 def encode_rle(mask: np.ndarray) -> dict:
@@ -75,43 +74,20 @@ def coco_annotation(
 
 
 def coco_dataset(
-    images: list[CocoImage],
-    annotations: list[list[Annotation]],
-    categories: list[str],
-    description: str,
-    min_visib_fract: float = MIN_VISIB_FRACT,
+    images: list[dict], annotations: list[list[dict]], categories: list[str], description: str
 ) -> dict:
-    """A whole COCO dataset dict; ``annotations[i]`` belong to ``images[i]``."""
-    category_ids = {name: index + 1 for index, name in enumerate(categories)}
-    entries = []
-    for image, image_annotations in zip(images, annotations, strict=True):
-        for annotation in image_annotations:
-            entries.append(
-                coco_annotation(
-                    annotation,
-                    len(entries) + 1,
-                    image.image_id,
-                    category_ids[annotation.category],
-                    min_visib_fract,
-                )
-            )
+    """A whole COCO dataset dict; ``annotations[i]`` (from coco_annotation, any ``id``) belong to
+    ``images[i]``. Annotation ids are renumbered from 1 in order."""
+    entries = [
+        {**annotation, "id": number}
+        for number, annotation in enumerate((a for group in annotations for a in group), start=1)
+    ]
     return {
         "info": {"description": description},
-        "images": [
-            {
-                "id": image.image_id,
-                "file_name": image.file_name,
-                "width": image.width,
-                "height": image.height,
-                "scene_id": image.scene_id,
-                "seed": image.seed,
-                "instances_file": image.instances_file,
-                "depth_file": image.depth_file,
-            }
-            for image in images
-        ],
+        "images": images,
         "annotations": entries,
         "categories": [
-            {"id": i, "name": name, "supercategory": "object"} for name, i in category_ids.items()
+            {"id": index + 1, "name": name, "supercategory": "object"}
+            for index, name in enumerate(categories)
         ],
     }

@@ -1,32 +1,61 @@
-"""The output dataset folder (written inside a staging folder, see scene3d.io.files.staged_dir).
+"""The output dataset folder, written one image at a time and then finished.
 
 Layout::
 
     OUT/images/000000.png      composite colour (8-bit RGB PNG)
     OUT/instances/000000.png   instance map (16-bit PNG; 0 = background, k = instance_id k)
     OUT/depth/000000.png       composite depth (16-bit PNG, millimetres, 0 = no reading)
-    OUT/previews/000000.png    composite with boxes, for people
+    OUT/previews/000000.png    composite with boxes, for people (unless turned off)
+    OUT/records/000000.json    everything the finished files need of image 0 (written last)
     OUT/coco.json              annotations (see scene3d.writers.coco)
     OUT/labels/000000.txt      with "yolo": YOLO labels, and OUT/data.yaml (see scene3d.writers.yolo)
     OUT/voc/000000.xml         with "voc": Pascal VOC annotations (see scene3d.writers.voc)
+    OUT/bop/...                with "bop": BOP ground truth (see scene3d.writers.bop)
 
-A failure at any point leaves no OUT (or the previous OUT, untouched).
+Every file is written atomically, and an image's record only after its other files,
+so an image is complete exactly when its record exists. ``finish_dataset`` writes
+the whole-dataset files from the records.
 """
 
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from scene3d.io.files import write_bytes_atomic
 from scene3d.io.images import encode_png
+from scene3d.objects import ObjectAsset
 from scene3d.pipeline import Composite
-from scene3d.writers.coco import CocoImage, coco_dataset
+from scene3d.writers import bop
+from scene3d.writers.coco import MIN_VISIB_FRACT, coco_annotation, coco_dataset, coco_image
 from scene3d.writers.preview import draw_preview
 from scene3d.writers.voc import voc_xml
 from scene3d.writers.yolo import yolo_data_yaml, yolo_labels
+
+FORMATS = ("coco", "yolo", "voc", "bop")
+"""Annotation formats a dataset can be written in (COCO always is)."""
+
+
+@dataclass(frozen=True)
+class DatasetSpec:
+    """What every image of a dataset shares.
+
+    Attributes:
+        categories: category names; COCO ids and YOLO classes follow this order.
+        assets: asset names; BOP obj_ids follow this order (from 1).
+        scenes: scene ids; BOP scene folders follow this order (from 0).
+        formats: annotation formats (see FORMATS).
+        previews: whether to write ``previews/``.
+    """
+
+    categories: tuple[str, ...]
+    assets: tuple[str, ...]
+    scenes: tuple[str, ...]
+    formats: tuple[str, ...] = ("coco",)
+    previews: bool = True
 
 
 def depth_to_mm_png(depth_m: np.ndarray) -> bytes:
@@ -34,42 +63,106 @@ def depth_to_mm_png(depth_m: np.ndarray) -> bytes:
     return encode_png(np.clip(np.round(depth_m * 1000.0), 0, 65535).astype(np.uint16))
 
 
-FORMATS = ("coco", "yolo", "voc")
-"""Annotation formats a dataset can be written in (COCO always is)."""
+def _json_bytes(value: object) -> bytes:
+    return (json.dumps(value, indent=1) + "\n").encode()
 
 
-def write_dataset(
-    folder: Path,
-    composites: list[Composite],
-    seeds: list[list[int]],
-    categories: list[str],
-    description: str,
-    formats: tuple[str, ...] = ("coco",),
-) -> dict:
-    """Write composites into ``folder`` (a staging folder) and return the COCO dict written."""
-    images = []
-    for index, (composite, seed) in enumerate(zip(composites, seeds, strict=True)):
-        stem = f"{index:06d}.png"
-        h, w = composite.instances.shape
-        write_bytes_atomic(folder / "images" / stem, encode_png(composite.rgb))
-        write_bytes_atomic(folder / "instances" / stem, encode_png(composite.instances.astype(np.uint16)))
-        write_bytes_atomic(folder / "depth" / stem, depth_to_mm_png(composite.depth_m))
+def _mask_png(mask: np.ndarray) -> bytes:
+    return encode_png(mask.astype(np.uint8) * 255)
+
+
+def record_path(folder: Path, index: int) -> Path:
+    """Where image ``index``'s record lives."""
+    return folder / "records" / f"{index:06d}.json"
+
+
+def write_image(folder: Path, index: int, composite: Composite, seed: list[int], spec: DatasetSpec) -> dict:
+    """Write image ``index`` of a dataset (all its files, the record last) and return its record."""
+    stem = f"{index:06d}"
+    h, w = composite.instances.shape
+    annotations = list(composite.annotations)
+    rgb_png, depth_png = encode_png(composite.rgb), depth_to_mm_png(composite.depth_m)
+    write_bytes_atomic(folder / "images" / f"{stem}.png", rgb_png)
+    write_bytes_atomic(
+        folder / "instances" / f"{stem}.png", encode_png(composite.instances.astype(np.uint16))
+    )
+    write_bytes_atomic(folder / "depth" / f"{stem}.png", depth_png)
+    if spec.previews:
         write_bytes_atomic(
-            folder / "previews" / stem, encode_png(draw_preview(composite.rgb, list(composite.annotations)))
+            folder / "previews" / f"{stem}.png", encode_png(draw_preview(composite.rgb, annotations))
         )
-        annotations = list(composite.annotations)
-        if "yolo" in formats:
-            text = yolo_labels(annotations, categories, w, h)
-            write_bytes_atomic(folder / "labels" / f"{index:06d}.txt", text.encode())
-        if "voc" in formats:
-            write_bytes_atomic(folder / "voc" / f"{index:06d}.xml", voc_xml(stem, annotations, w, h))
-        images.append(
-            CocoImage(
-                index, f"images/{stem}", f"instances/{stem}", f"depth/{stem}", w, h, composite.scene_id, seed
+    if "yolo" in spec.formats:
+        text = yolo_labels(annotations, list(spec.categories), w, h)
+        write_bytes_atomic(folder / "labels" / f"{stem}.txt", text.encode())
+    if "voc" in spec.formats:
+        write_bytes_atomic(folder / "voc" / f"{stem}.xml", voc_xml(f"{stem}.png", annotations, w, h))
+    record = {
+        "index": index,
+        "scene_id": composite.scene_id,
+        "seed": seed,
+        "objects_placed": len(composite.placements),
+        "shortfall_reason": composite.shortfall_reason,
+        "coco_image": coco_image(index, w, h, composite.scene_id, seed),
+        "coco_annotations": [
+            coco_annotation(a, 0, index, spec.categories.index(a.category) + 1, MIN_VISIB_FRACT)
+            for a in annotations
+        ],
+    }
+    if "bop" in spec.formats:
+        scene_dir = folder / bop.scene_folder(spec.scenes.index(composite.scene_id))
+        write_bytes_atomic(scene_dir / "rgb" / f"{stem}.png", rgb_png)
+        write_bytes_atomic(scene_dir / "depth" / f"{stem}.png", depth_png)
+        for number, annotation in enumerate(annotations):
+            write_bytes_atomic(
+                scene_dir / "mask" / f"{stem}_{number:06d}.png", _mask_png(annotation.amodal_mask)
             )
-        )
-    coco = coco_dataset(images, [list(c.annotations) for c in composites], categories, description)
-    write_bytes_atomic(folder / "coco.json", (json.dumps(coco, indent=1) + "\n").encode())
-    if "yolo" in formats:
-        write_bytes_atomic(folder / "data.yaml", yolo_data_yaml(categories).encode())
+            write_bytes_atomic(
+                scene_dir / "mask_visib" / f"{stem}_{number:06d}.png", _mask_png(annotation.mask)
+            )
+        record["bop"] = {
+            "gt": [bop.gt_entry(a, spec.assets.index(a.asset_name) + 1) for a in annotations],
+            "gt_info": [bop.gt_info_entry(a, composite.depth_m) for a in annotations],
+            "camera": bop.camera_entry(composite.intrinsics),
+        }
+    write_bytes_atomic(record_path(folder, index), _json_bytes(record))
+    return record
+
+
+def read_records(folder: Path, count: int) -> list[dict | None]:
+    """The records of images 0..count-1 (None where an image is not complete)."""
+    records: list[dict | None] = []
+    for index in range(count):
+        path = record_path(folder, index)
+        records.append(json.loads(path.read_text()) if path.is_file() else None)
+    return records
+
+
+def finish_dataset(
+    folder: Path, records: list[dict], spec: DatasetSpec, assets: list[ObjectAsset], description: str
+) -> dict:
+    """Write the whole-dataset files from every image's record; return the COCO dict."""
+    coco = coco_dataset(
+        [r["coco_image"] for r in records],
+        [r["coco_annotations"] for r in records],
+        list(spec.categories),
+        description,
+    )
+    write_bytes_atomic(folder / "coco.json", _json_bytes(coco))
+    if "yolo" in spec.formats:
+        write_bytes_atomic(folder / "data.yaml", yolo_data_yaml(list(spec.categories)).encode())
+    if "bop" in spec.formats:
+        by_name = {asset.name: asset for asset in assets}
+        models = folder / "bop" / "models"
+        for obj_id, name in enumerate(spec.assets, start=1):
+            write_bytes_atomic(models / f"obj_{obj_id:06d}.ply", bop.model_ply(by_name[name]))
+        info = {str(i): bop.model_info(by_name[name]) for i, name in enumerate(spec.assets, start=1)}
+        write_bytes_atomic(models / "models_info.json", _json_bytes(info))
+        for number, scene_id in enumerate(spec.scenes):
+            mine = [r for r in records if r["scene_id"] == scene_id]
+            if not mine:
+                continue
+            scene_dir = folder / bop.scene_folder(number)
+            for key, name in (("gt", "scene_gt"), ("gt_info", "scene_gt_info"), ("camera", "scene_camera")):
+                entries = {r["index"]: r["bop"][key] for r in mine}
+                write_bytes_atomic(scene_dir / f"{name}.json", bop.scene_json(entries))
     return coco

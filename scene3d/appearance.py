@@ -1,0 +1,213 @@
+"""Making rendered objects look like they were photographed in the scene.
+
+Three steps, each matched to the background image rather than set by hand:
+colour (the light around each object), contact shadows (darkening of the support
+surface under and around each object), and sensor effects (the camera's blur and
+noise). All work on float images in [0, 1]; layers are in image coordinates.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import shapely
+
+from scene3d.compose import Layer
+
+
+def match_colour(
+    background_rgb: np.ndarray, layers: list[Layer], instances: np.ndarray, strength: float, ring_px: int = 12
+) -> list[Layer]:
+    """Layers tinted towards the scene's light around them.
+
+    For each visible object, the per-channel mean of the background in a ring
+    ``ring_px`` wide around its visible pixels (other objects excluded) and the mean
+    of its own visible colour give a gain ``(ring / object) ** strength`` per channel,
+    clipped to [0.5, 2], applied to its colour: 0 leaves objects as rendered, 1 would
+    give them the surroundings' mean colour. Objects with no visible pixel or no ring
+    are unchanged.
+    """
+    if strength == 0:
+        return layers
+    background = background_rgb.astype(np.float32) / 255.0
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * ring_px + 1, 2 * ring_px + 1))
+    matched = []
+    for index, layer in enumerate(layers):
+        mine = instances == index + 1
+        ring = (cv2.dilate(mine.astype(np.uint8), kernel) > 0) & (instances == 0)
+        if not mine.any() or not ring.any():
+            matched.append(layer)
+            continue
+        own = layer.rgb[mine].mean(axis=0) + 1e-3
+        around = background[ring].mean(axis=0) + 1e-3
+        gain = np.clip((around / own) ** strength, 0.5, 2.0).astype(np.float32)
+        matched.append(Layer(np.clip(layer.rgb * gain, 0.0, 1.0), layer.alpha))
+    return matched
+
+
+@dataclass(frozen=True)
+class ShadowParams:
+    """A soft contact shadow: the surface is darkened by ``strength`` under the object's
+    footprint, falling off as a Gaussian of the distance from it with a length of
+    ``softness`` times the footprint radius (at least ``min_falloff_m``). 0 strength = off."""
+
+    strength: float = 0.45
+    softness: float = 0.35
+    min_falloff_m: float = 0.005
+
+    def falloff_m(self, footprint_radius_m: float) -> float:
+        """The Gaussian length (metres) for an object of this footprint radius."""
+        return max(self.min_falloff_m, self.softness * footprint_radius_m)
+
+
+def contact_shadow(
+    shape: tuple[int, int],
+    pixel_indices: np.ndarray,
+    pixel_uv_m: np.ndarray,
+    footprint_uv_m: shapely.Geometry,
+    falloff_m: float,
+    strength: float,
+) -> np.ndarray:
+    """Light factor (H, W) float32 in [1 - strength, 1] of one object's shadow on one surface.
+
+    ``pixel_indices`` (N,) are the surface's flat image indices and ``pixel_uv_m`` (N, 2)
+    their plane coordinates; ``footprint_uv_m`` is the object's outline seen from above,
+    in the same plane coordinates. Pixels off the surface keep factor 1.
+    """
+    light = np.ones(shape[0] * shape[1], np.float32)
+    if strength <= 0 or len(pixel_indices) == 0:
+        return light.reshape(shape)
+    low = np.array(footprint_uv_m.bounds[:2]) - 3.0 * falloff_m
+    high = np.array(footprint_uv_m.bounds[2:]) + 3.0 * falloff_m
+    near = np.flatnonzero(np.all((pixel_uv_m >= low) & (pixel_uv_m <= high), axis=1))
+    distance = shapely.distance(footprint_uv_m, shapely.points(pixel_uv_m[near]))
+    light[pixel_indices[near]] = 1.0 - strength * np.exp(-0.5 * (distance / falloff_m) ** 2)
+    return light.reshape(shape)
+
+
+def estimate_noise_sigma(gray: np.ndarray, mask: np.ndarray | None = None) -> float:
+    """Standard deviation of white noise in a float gray image (H, W), in its own units.
+
+    Immerkaer's (1996) Laplacian-difference estimator, averaged over the flatter 80%
+    of pixels (strongest Sobel gradients left out, so texture counts less), within
+    ``mask`` (H, W) if given.
+    """
+    response = np.abs(cv2.filter2D(gray, cv2.CV_32F, _NOISE_KERNEL, borderType=cv2.BORDER_REFLECT))
+    gradient = np.hypot(cv2.Sobel(gray, cv2.CV_32F, 1, 0), cv2.Sobel(gray, cv2.CV_32F, 0, 1))
+    inner = np.zeros(gray.shape, bool)
+    inner[1:-1, 1:-1] = True
+    if mask is not None:
+        inner &= mask
+    if inner.sum() < 16:
+        return 0.0
+    flat = inner & (gradient <= np.percentile(gradient[inner], 80))
+    return float(np.sqrt(np.pi / 2.0) / 6.0 * response[flat].mean())
+
+
+_NOISE_KERNEL = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float32)
+
+_PRESMOOTH_SIGMA_PX = 0.8
+_REBLUR_SIGMA_PX = 1.5
+
+
+def _gradient_magnitude(image: np.ndarray) -> np.ndarray:
+    return np.hypot(cv2.Sobel(image, cv2.CV_32F, 1, 0), cv2.Sobel(image, cv2.CV_32F, 0, 1))
+
+
+def estimate_blur_sigma_px(gray: np.ndarray, mask: np.ndarray | None = None) -> float:
+    """Effective Gaussian blur (pixels) of the edges in a float gray image (H, W).
+
+    Re-blur ratio: blurring an edge of width ``s`` by ``r`` lowers its gradient by
+    ``s / sqrt(s^2 + r^2)``. The image is first smoothed by 0.8 px (so noise does not
+    pass for sharpness; it is taken out again in quadrature), the ratio is taken over
+    the strongest 5% of gradients (within ``mask`` if given) and solved for ``s``.
+    A sharp render measures about 0.75 px (the sampling of an ideal edge).
+    """
+    smoothed = cv2.GaussianBlur(gray, (0, 0), _PRESMOOTH_SIGMA_PX, borderType=cv2.BORDER_REFLECT)
+    sharp = _gradient_magnitude(smoothed)
+    blurred = _gradient_magnitude(
+        cv2.GaussianBlur(smoothed, (0, 0), _REBLUR_SIGMA_PX, borderType=cv2.BORDER_REFLECT)
+    )
+    region = np.ones(gray.shape, bool) if mask is None else mask
+    if region.sum() < 16 or blurred[region].max() <= 1e-6:
+        return 0.0
+    edges = region & (blurred >= np.percentile(blurred[region], 95))
+    ratio = float(np.clip(blurred[edges].sum() / max(sharp[edges].sum(), 1e-9), 1e-3, 0.999))
+    width = _REBLUR_SIGMA_PX * ratio / np.sqrt(1.0 - ratio**2)
+    return float(np.sqrt(max(0.0, width**2 - _PRESMOOTH_SIGMA_PX**2)))
+
+
+def gray(rgb: np.ndarray) -> np.ndarray:
+    """Float32 luminance (H, W) of an RGB image (H, W, 3) in [0, 1] or uint8 (then scaled to [0, 1])."""
+    scale = 1.0 / 255.0 if rgb.dtype == np.uint8 else 1.0
+    weights = np.array([0.299, 0.587, 0.114], np.float32) * scale
+    return (rgb.astype(np.float32) @ weights).astype(np.float32)
+
+
+@dataclass(frozen=True)
+class SensorParams:
+    """Optional camera effects on the rendered objects, matched to the background.
+
+    blur: blur each object so its edges are as soft as the background's.
+    noise: add white noise of the background's measured level to each object.
+    """
+
+    blur: bool = True
+    noise: bool = True
+
+
+@dataclass(frozen=True)
+class SensorProfile:
+    """What the background's camera does: blur (pixels) and noise (std in [0, 1] units)."""
+
+    blur_sigma_px: float
+    noise_sigma: float
+
+
+def sensor_profile(background_rgb: np.ndarray) -> SensorProfile:
+    """The blur and noise measured on a background image (H, W, 3) uint8."""
+    luminance = gray(background_rgb)
+    return SensorProfile(estimate_blur_sigma_px(luminance), estimate_noise_sigma(luminance))
+
+
+def match_sensor(
+    layers: list[Layer],
+    instances: np.ndarray,
+    profile: SensorProfile,
+    rng: np.random.Generator,
+    params: SensorParams = SensorParams(),
+) -> list[Layer]:
+    """Layers blurred and noised to match ``profile``.
+
+    An object rendered with blur ``b`` (measured on its visible pixels) is blurred by
+    ``sqrt(profile.blur^2 - b^2)`` (premultiplied, so its outline softens as a
+    photographed one does); then white luminance noise of ``profile.noise_sigma`` (the
+    same in the three channels, as the background's was measured on luminance) is added
+    over the box of its visible pixels. The noise comes from ``rng``.
+    """
+    matched = []
+    for index, layer in enumerate(layers):
+        mine = instances == index + 1
+        if not mine.any():
+            matched.append(layer)
+            continue
+        rgb, alpha = layer.rgb, layer.alpha
+        if params.blur:
+            own = estimate_blur_sigma_px(gray(rgb * alpha[..., None]), mine)
+            extra = float(np.sqrt(max(0.0, profile.blur_sigma_px**2 - own**2)))
+            if extra > 0.05:
+                premultiplied = cv2.GaussianBlur(rgb * alpha[..., None], (0, 0), extra)
+                alpha = cv2.GaussianBlur(alpha, (0, 0), extra)
+                unpremultiplied = premultiplied / np.maximum(alpha, 1e-4)[..., None]
+                rgb = np.clip(np.where(alpha[..., None] > 1e-4, unpremultiplied, rgb), 0.0, 1.0)
+        if params.noise and profile.noise_sigma > 0:
+            rows = np.flatnonzero(mine.any(axis=1))
+            cols = np.flatnonzero(mine.any(axis=0))
+            box = (slice(rows[0], rows[-1] + 1), slice(cols[0], cols[-1] + 1))
+            rgb = rgb.copy()
+            noise = rng.normal(0.0, profile.noise_sigma, (*rgb[box].shape[:2], 1)).astype(np.float32)
+            rgb[box] = np.clip(rgb[box] + noise, 0.0, 1.0)
+        matched.append(Layer(rgb.astype(np.float32), alpha.astype(np.float32)))
+    return matched

@@ -1,0 +1,447 @@
+"""Dataset generation: many composites over many scenes, in parallel, resumable.
+
+A job is a :class:`JobConfig`; its output folder holds ``job.json`` (the config) from
+the start, one record per finished image (see scene3d.writers.dataset), and, once
+every image is done, the dataset files, ``summary.json`` and last ``manifest.json``.
+A folder without ``manifest.json`` is an unfinished job: ``resume=True`` finishes it.
+
+Image ``i`` uses the random generator ``numpy.random.default_rng([seed, i])`` and the
+scene ``usable[i % len(usable)]`` (the job's scenes that have a support surface, in
+order), so its bytes do not depend on the number of workers, on the order images
+finish in, or on interruptions.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import fnmatch
+import json
+import multiprocessing
+import shutil
+import sys
+from collections import Counter
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import yaml
+from tqdm import tqdm
+
+from scene3d import __version__
+from scene3d.appearance import SensorParams, ShadowParams
+from scene3d.compose import BLENDERS, HolePolicy, OcclusionParams
+from scene3d.errors import InputError
+from scene3d.io import catalog
+from scene3d.io.files import write_bytes_atomic
+from scene3d.objects import ObjectAsset
+from scene3d.pipeline import CompositeParams, SceneGeometry, analyse_scene, make_composite
+from scene3d.placement import PlacementParams, PlacementSpace, placement_space
+from scene3d.render import PyrenderRenderer, Renderer
+from scene3d.scene import Scene
+from scene3d.writers.dataset import FORMATS, DatasetSpec, finish_dataset, read_records, write_image
+
+
+@dataclass(frozen=True)
+class JobConfig:
+    """Everything that decides a dataset's bytes (and nothing that does not, such as workers).
+
+    Attributes:
+        scenes: scene ids, scene folders, or shell patterns over catalog ids (``nyu_kitchen_*``).
+        assets: object names; a built-in base name (``soda_can``) means all its variants.
+        images: composites to make.
+        objects_per_image: objects asked for in each composite.
+        seed: the job's seed (see the module docstring).
+        blend: blending mode, a key of scene3d.compose.BLENDERS.
+        formats: annotation formats besides COCO (see scene3d.writers.dataset.FORMATS).
+        upright: probability that a mesh stands upright rather than lying.
+        colour_match: colour matching strength, 0 (off) to 1.
+        hole_policy: a scene3d.compose.HolePolicy value.
+        min_visib_fract: objects less visible than this are re-drawn.
+        max_overlap: the RSS 2017 occlusion cap between two silhouettes (None = no cap).
+        shadow_strength: darkness of contact shadows, 0 (off) to 1.
+        sensor_effects: match the background's blur and noise.
+        previews: write preview pictures with boxes.
+    """
+
+    scenes: tuple[str, ...]
+    assets: tuple[str, ...] = ("soda_can",)
+    images: int = 1
+    objects_per_image: int = 4
+    seed: int = 0
+    blend: str = "feather"
+    formats: tuple[str, ...] = ("coco",)
+    upright: float = 0.8
+    colour_match: float = 0.3
+    hole_policy: str = HolePolicy.FILL.value
+    min_visib_fract: float = 0.1
+    max_overlap: float | None = None
+    shadow_strength: float = 0.45
+    sensor_effects: bool = True
+    previews: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("scenes", "assets", "formats"):
+            object.__setattr__(self, name, tuple(getattr(self, name)))
+
+    def validate(self, where: str) -> None:
+        """InputError (about ``where``, the config file or the command line) for bad values."""
+
+        def fail(key: str, reason: str) -> None:
+            raise InputError(where, f"{key}: {reason}")
+
+        if not self.scenes:
+            fail("scenes", "no scene given")
+        if not self.assets:
+            fail("assets", "no object given")
+        if self.images < 1 or self.objects_per_image < 1:
+            fail("images" if self.images < 1 else "objects_per_image", "must be at least 1")
+        if self.blend not in BLENDERS:
+            fail("blend", f"unknown mode {self.blend!r} (use {', '.join(sorted(BLENDERS))})")
+        unknown = sorted(set(self.formats) - set(FORMATS))
+        if unknown:
+            fail("formats", f"unknown format(s) {', '.join(unknown)} (use {', '.join(FORMATS)})")
+        if self.hole_policy not in {p.value for p in HolePolicy}:
+            fail("hole_policy", f"unknown policy {self.hole_policy!r}")
+        for key in ("upright", "colour_match", "min_visib_fract", "shadow_strength"):
+            if not 0.0 <= getattr(self, key) <= 1.0:
+                fail(key, f"must be between 0 and 1, got {getattr(self, key)}")
+        if self.max_overlap is not None and not 0.0 <= self.max_overlap <= 1.0:
+            fail("max_overlap", f"must be between 0 and 1, got {self.max_overlap}")
+
+    def composite_params(self) -> CompositeParams:
+        """The pipeline parameters this config stands for."""
+        return CompositeParams(
+            placement=PlacementParams(upright_probability=self.upright),
+            occlusion=OcclusionParams(hole_policy=HolePolicy(self.hole_policy)),
+            colour_match=self.colour_match,
+            shadows=ShadowParams(strength=self.shadow_strength),
+            sensor=SensorParams() if self.sensor_effects else None,
+            min_visib_fract=self.min_visib_fract,
+            max_overlap=self.max_overlap,
+        )
+
+    def to_json(self) -> dict:
+        """The config as plain JSON values."""
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
+
+
+_LIST_KEYS = ("scenes", "assets", "formats")
+
+
+def read_config(path: Path) -> dict:
+    """The keys of a YAML job file, checked against JobConfig's fields (values not yet)."""
+    try:
+        values = yaml.safe_load(Path(path).read_text())
+    except FileNotFoundError:
+        raise InputError(path, "no such file") from None
+    except (yaml.YAMLError, UnicodeDecodeError) as error:
+        raise InputError(path, f"not valid YAML ({str(error).splitlines()[0]})") from None
+    if values is None:
+        return {}
+    if not isinstance(values, dict):
+        raise InputError(path, "must be a mapping of job settings")
+    fields = {f.name for f in dataclasses.fields(JobConfig)}
+    unknown = sorted(set(map(str, values)) - fields)
+    if unknown:
+        raise InputError(path, f"unknown key(s) {', '.join(unknown)} (known: {', '.join(sorted(fields))})")
+    for key in _LIST_KEYS:
+        if isinstance(values.get(key), str):
+            values[key] = [item.strip() for item in values[key].split(",") if item.strip()]
+    return values
+
+
+def make_config(values: dict, where: str) -> JobConfig:
+    """A validated JobConfig from settings (YAML values or command-line flags)."""
+    types = {f.name: f.type for f in dataclasses.fields(JobConfig)}
+    for key, value in values.items():
+        expected = types[key]
+        ok = {
+            "int": isinstance(value, int) and not isinstance(value, bool),
+            "float": isinstance(value, int | float) and not isinstance(value, bool),
+            "float | None": value is None or (isinstance(value, int | float) and not isinstance(value, bool)),
+            "bool": isinstance(value, bool),
+            "str": isinstance(value, str),
+            "tuple[str, ...]": isinstance(value, list | tuple) and all(isinstance(v, str) for v in value),
+        }[expected]
+        if not ok:
+            raise InputError(
+                where, f"{key}: expected {expected.replace('tuple[str, ...]', 'a list')}, got {value!r}"
+            )
+    if "scenes" not in values:
+        raise InputError(where, "scenes: no scene given")
+    config = JobConfig(**values)
+    config.validate(where)
+    return config
+
+
+def expand_scenes(refs: tuple[str, ...], data: Path | None) -> tuple[str, ...]:
+    """Scene references with shell patterns replaced by the catalog ids they match (sorted)."""
+    expanded: list[str] = []
+    for ref in refs:
+        if any(ch in ref for ch in "*?["):
+            matches = sorted(fnmatch.filter(catalog.list_scenes(data), ref))
+            if not matches:
+                raise InputError(ref, "matches no scene in the catalog (see `scene3d scenes list`)")
+            expanded.extend(matches)
+        else:
+            catalog.resolve_scene(ref, data)
+            expanded.append(ref)
+    return tuple(dict.fromkeys(expanded))
+
+
+@dataclass(frozen=True, eq=False)
+class _PreparedScene:
+    scene: Scene
+    geometry: SceneGeometry
+    space: PlacementSpace
+
+
+@dataclass(frozen=True)
+class _UnusableScene:
+    scene_id: str
+    reason: str
+
+
+class _Worker:
+    """What one process keeps between images: the assets, its renderer, analysed scenes."""
+
+    def __init__(self, config: JobConfig, data: Path | None, out: Path) -> None:
+        self.config = config
+        self.data = data
+        self.out = out
+        self.params = config.composite_params()
+        self.assets: list[ObjectAsset] = catalog.load_objects(list(config.assets), data)
+        self.renderer: Renderer | None = None
+        self.scenes: dict[str, _PreparedScene | _UnusableScene] = {}
+
+    def prepare(self, ref: str) -> _PreparedScene | _UnusableScene:
+        """The analysed scene, or why it has nowhere to place objects."""
+        if ref not in self.scenes:
+            scene = catalog.load_scene(ref, self.data)
+            try:
+                geometry = analyse_scene(scene)
+            except InputError as error:
+                self.scenes[ref] = _UnusableScene(scene.scene_id, error.reason)
+            else:
+                space = placement_space(scene, geometry.targets, self.params.placement.clearance_m)
+                self.scenes[ref] = _PreparedScene(scene, geometry, space)
+        return self.scenes[ref]
+
+    def spec(self, scene_ids: tuple[str, ...]) -> DatasetSpec:
+        return dataset_spec(self.config, self.assets, scene_ids)
+
+    def make_image(self, index: int, ref: str, scene_ids: tuple[str, ...]) -> dict:
+        """Composite image ``index`` on scene ``ref`` and write it; return its record."""
+        prepared = self.prepare(ref)
+        assert isinstance(prepared, _PreparedScene), "only usable scenes get images"
+        if self.renderer is None:
+            self.renderer = PyrenderRenderer()
+        seed = [self.config.seed, index]
+        composite = make_composite(
+            prepared.scene,
+            prepared.geometry,
+            self.assets,
+            self.config.objects_per_image,
+            np.random.default_rng(seed),
+            self.renderer,
+            BLENDERS[self.config.blend](),
+            self.params,
+            prepared.space,
+        )
+        return write_image(self.out, index, composite, seed, self.spec(scene_ids))
+
+    def close(self) -> None:
+        if self.renderer is not None:
+            self.renderer.close()
+            self.renderer = None
+
+
+def dataset_spec(config: JobConfig, assets: list[ObjectAsset], scene_ids: tuple[str, ...]) -> DatasetSpec:
+    """The DatasetSpec of a job: categories and assets in the order first named, scene ids in order."""
+    return DatasetSpec(
+        categories=tuple(sorted({a.category for a in assets})),
+        assets=tuple(a.name for a in assets),
+        scenes=scene_ids,
+        formats=config.formats,
+        previews=config.previews,
+    )
+
+
+_WORKER: _Worker | None = None
+
+
+def _start_worker(config: JobConfig, data: Path | None, out: Path) -> None:
+    global _WORKER
+    _WORKER = _Worker(config, data, out)
+
+
+def _check_scene(ref: str) -> tuple[str, str | None]:
+    """The scene's id, and why it is unusable (None if it is usable)."""
+    prepared = _WORKER.prepare(ref)
+    if isinstance(prepared, _UnusableScene):
+        return prepared.scene_id, prepared.reason
+    return prepared.scene.scene_id, None
+
+
+def _image_task(task: tuple[int, str, tuple[str, ...]]) -> dict:
+    return _WORKER.make_image(*task)
+
+
+class _Engine:
+    """Runs tasks in this process (one worker) or a pool of spawned processes."""
+
+    def __init__(self, config: JobConfig, data: Path | None, out: Path, workers: int) -> None:
+        self.workers = workers
+        self.pool = None
+        if workers > 1:
+            context = multiprocessing.get_context("spawn")
+            self.pool = context.Pool(workers, _start_worker, (config, data, out))
+        else:
+            _start_worker(config, data, out)
+
+    def map(self, function, tasks: list) -> list:
+        return self.pool.map(function, tasks) if self.pool else [function(t) for t in tasks]
+
+    def imap_unordered(self, function, tasks: list) -> Iterator:
+        if self.pool:
+            return self.pool.imap_unordered(function, tasks)
+        return (function(t) for t in tasks)
+
+    def close(self) -> None:
+        global _WORKER
+        if self.pool is not None:
+            self.pool.close()
+            self.pool.join()
+        elif _WORKER is not None:
+            _WORKER.close()
+            _WORKER = None
+
+    def terminate(self) -> None:
+        global _WORKER
+        if self.pool is not None:
+            self.pool.terminate()
+            self.pool.join()
+        elif _WORKER is not None:
+            _WORKER.close()
+            _WORKER = None
+
+
+def _remove_partial_files(out: Path) -> None:
+    """Delete the temporary files a killed run left (atomic writes leave ``.name.XXXX``)."""
+    for path in out.rglob(".*"):
+        if path.is_file():
+            path.unlink()
+
+
+def _prepare_output(out: Path, config: JobConfig, resume: bool, overwrite: bool) -> None:
+    job_file = out / "job.json"
+    if out.exists() and not out.is_dir():
+        raise InputError(out, "exists and is not a folder")
+    if resume:
+        if not job_file.is_file():
+            raise InputError(out, "has no job.json, so there is no job to resume")
+        if json.loads(job_file.read_text()) != _job_json(config):
+            raise InputError(job_file, "was written for a different config; resume with the same settings")
+        _remove_partial_files(out)
+        return
+    if out.exists() and any(out.iterdir()):
+        if not overwrite:
+            hint = "pass --resume to finish it" if job_file.is_file() else "pass --overwrite to replace it"
+            raise InputError(out, f"already exists and is not empty ({hint})")
+        shutil.rmtree(out)
+    out.mkdir(parents=True, exist_ok=True)
+    write_bytes_atomic(job_file, _json_bytes(_job_json(config)))
+
+
+def _job_json(config: JobConfig) -> dict:
+    return {"scene3d_version": __version__, "config": config.to_json()}
+
+
+def _json_bytes(value: object) -> bytes:
+    return (json.dumps(value, indent=1) + "\n").encode()
+
+
+def _summary(records: list[dict], spec: DatasetSpec, config: JobConfig, skipped: dict[str, str]) -> dict:
+    per_category: Counter[str] = Counter()
+    names = {index + 1: name for index, name in enumerate(spec.categories)}
+    for record in records:
+        per_category.update(names[a["category_id"]] for a in record["coco_annotations"])
+    shortfalls = Counter(
+        r["shortfall_reason"].split(": ", 1)[-1] for r in records if r["shortfall_reason"] is not None
+    )
+    return {
+        "images": len(records),
+        "objects_asked": len(records) * config.objects_per_image,
+        "objects_placed": sum(r["objects_placed"] for r in records),
+        "instances": sum(per_category.values()),
+        "instances_per_category": dict(sorted(per_category.items())),
+        "images_per_scene": dict(sorted(Counter(r["scene_id"] for r in records).items())),
+        "images_short_of_objects": sum(shortfalls.values()),
+        "shortfall_reasons": dict(sorted(shortfalls.items())),
+        "scenes_skipped": dict(sorted(skipped.items())),
+    }
+
+
+def generate(
+    config: JobConfig,
+    out: Path,
+    workers: int = 1,
+    resume: bool = False,
+    overwrite: bool = False,
+    data: Path | None = None,
+    progress: bool | None = None,
+) -> dict:
+    """Run a dataset job into ``out`` and return its summary (see the module docstring).
+
+    InputError before anything is written if a scene or object cannot be loaded or no
+    scene has a support surface; ``progress`` (default: stderr is a terminal) shows a bar.
+    """
+    config.validate("config")
+    refs = expand_scenes(config.scenes, data)
+    catalog.load_objects(list(config.assets), data)
+    engine = _Engine(config, data, out, workers)
+    try:
+        checks = engine.map(_check_scene, list(refs))
+        skipped = {scene_id: reason for scene_id, reason in checks if reason is not None}
+        usable = [ref for ref, (_, reason) in zip(refs, checks, strict=True) if reason is None]
+        if not usable:
+            reasons = "; ".join(f"{scene_id}: {reason}" for scene_id, reason in skipped.items())
+            raise InputError(refs[0] if len(refs) == 1 else "scenes", f"no usable scene ({reasons})")
+        scene_ids = tuple(scene_id for scene_id, _ in checks)
+        _prepare_output(out, config, resume, overwrite)
+        done = read_records(out, config.images)
+        tasks = [(i, usable[i % len(usable)], scene_ids) for i in range(config.images) if done[i] is None]
+        show = sys.stderr.isatty() if progress is None else progress
+        with tqdm(
+            total=config.images, initial=config.images - len(tasks), unit="image", disable=not show
+        ) as bar:
+            for record in engine.imap_unordered(_image_task, tasks):
+                done[record["index"]] = record
+                bar.update()
+    except BaseException:
+        engine.terminate()
+        raise
+    engine.close()
+    assets = catalog.load_objects(list(config.assets), data)
+    spec = dataset_spec(config, assets, scene_ids)
+    finish_dataset(out, done, spec, assets, f"scene3d {__version__}: {len(done)} composites")
+    summary = _summary(done, spec, config, skipped)
+    write_bytes_atomic(out / "summary.json", _json_bytes(summary))
+    manifest = {
+        **_job_json(config),
+        "seeds": "image i: numpy.random.default_rng([config.seed, i])",
+        "scenes": list(scene_ids),
+        "images": [
+            {
+                "index": r["index"],
+                "scene_id": r["scene_id"],
+                "seed": r["seed"],
+                "objects": len(r["coco_annotations"]),
+            }
+            for r in done
+        ],
+        "counts": {k: summary[k] for k in ("images", "objects_asked", "objects_placed", "instances")},
+    }
+    write_bytes_atomic(out / "manifest.json", _json_bytes(manifest))
+    return summary
