@@ -405,9 +405,11 @@ def generate(
         checks = engine.map(_check_scene, list(refs))
         skipped = {scene_id: reason for scene_id, reason in checks if reason is not None}
         usable = [ref for ref, (_, reason) in zip(refs, checks, strict=True) if reason is None]
+        if len(refs) == 1 and not usable:
+            raise InputError(refs[0], skipped[checks[0][0]])
         if not usable:
             reasons = "; ".join(f"{scene_id}: {reason}" for scene_id, reason in skipped.items())
-            raise InputError(refs[0] if len(refs) == 1 else "scenes", f"no usable scene ({reasons})")
+            raise InputError("scenes", f"no usable scene ({reasons})")
         scene_ids = tuple(scene_id for scene_id, _ in checks)
         _prepare_output(out, config, resume, overwrite)
         done = read_records(out, config.images)

@@ -52,7 +52,6 @@ from scene3d.placement import (
     PlacementSpace,
     draw_placement,
     placement_space,
-    shortfall,
 )
 from scene3d.render import Lighting, Renderer
 from scene3d.scene import Scene
@@ -102,8 +101,9 @@ class CompositeParams:
             image border as hidden), or one making an earlier object so, is re-drawn.
         max_overlap: if set, the RSS 2017 paper's occlusion cap: no two objects'
             silhouettes may overlap by more than this share of the smaller one.
-        rejection_budget: candidates rejected by the two rules above before an image is
-            left with fewer objects than asked.
+        rejection_budget: candidates given up before an image is left with fewer objects
+            than asked: drawn objects with no free spot (after the placement attempts)
+            or rejected by the two rules above.
     """
 
     placement: PlacementParams = field(default_factory=PlacementParams)
@@ -222,7 +222,7 @@ def _accepted_objects(
 ) -> tuple[list[RenderedObject], str | None]:
     """Objects placed and rendered one at a time, each kept only if the visibility and
     overlap rules still hold for all; and why fewer than ``count`` were kept, if so."""
-    if not space.surfaces or not assets:
+    if count > 0 and (not space.surfaces or not assets):
         return [], "no support surface" if not space.surfaces else "no objects to place"
     accepted: list[RenderedObject] = []
     rejected: Counter[str] = Counter()
@@ -230,9 +230,10 @@ def _accepted_objects(
         placed = tuple(o.placement for o in accepted)
         asset, placement = draw_placement(space, assets, rng, params.placement, placed)
         if placement is None:
-            return accepted, shortfall(len(accepted), count, asset, params.placement)
-        candidate = render_object(scene.intrinsics, placement, renderer, lighting)
-        reason = _rejection([*accepted, candidate], scene.depth_m, params)
+            reason = f"no free spot for {asset.name}"
+        else:
+            candidate = render_object(scene.intrinsics, placement, renderer, lighting)
+            reason = _rejection([*accepted, candidate], scene.depth_m, params)
         if reason is None:
             accepted.append(candidate)
             continue

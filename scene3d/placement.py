@@ -14,8 +14,9 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 from scipy.spatial import cKDTree
+from shapely.geometry import Polygon
 
-from scene3d.geometry import SupportSurface, scene_points
+from scene3d.geometry import SupportSurface, depth_noise_sigma_m, scene_points
 from scene3d.objects import ObjectAsset, RestingPose
 from scene3d.scene import Scene
 
@@ -32,6 +33,13 @@ class PlacementParams:
         sprite_yaw_jitter_deg: sprites face the camera, turned by up to this much either way.
         upright_probability: a mesh stands upright with this probability, else lies in one
             of its other stable poses, drawn by trimesh's probabilities (sprites stand).
+        positions: how base centres are drawn. "pixels": uniformly over the surfaces' visible
+            image pixels, as the RSS 2017 paper's SP. "area": uniformly over the metric area
+            of the convex hull of each plane's surfaces, so objects also stand where the
+            surface is hidden behind things standing on it (see PlacementSpace for what
+            counts as support there).
+        hidden_support_gap_m: a footprint point on hidden support must lie this close to a
+            plane point known to be hidden behind something standing on the surface.
     """
 
     clearance_m: float = 0.02
@@ -39,6 +47,8 @@ class PlacementParams:
     attempts_per_object: int = 200
     sprite_yaw_jitter_deg: float = 10.0
     upright_probability: float = 0.8
+    positions: str = "area"
+    hidden_support_gap_m: float = 0.02
 
 
 @dataclass(frozen=True, eq=False)
@@ -62,14 +72,6 @@ class Placement:
     yaw_rad: float
     footprint_radius_m: float
     height_m: float
-
-
-@dataclass(frozen=True)
-class PlacementResult:
-    """The placements made, and why fewer than asked were made (None if all were)."""
-
-    placements: tuple[Placement, ...]
-    shortfall_reason: str | None
 
 
 def facing_yaw(surface: SupportSurface, base_uv_m: np.ndarray) -> float:
@@ -109,26 +111,122 @@ def _obstacles(points_m: np.ndarray, surface: SupportSurface, clearance_m: float
     return _Obstacles(cKDTree(surface.to_plane_uv(points_m[above])), heights[above])
 
 
+def _ray_crossings(scene: Scene, surface: SupportSurface) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For every pixel with a reading: its camera-frame point (N, 3), the z-depth (N,) at which
+    its ray crosses the surface's plane (<= 0: never, or behind the camera), and the
+    crossing in plane coordinates (N, 2)."""
+    k = scene.intrinsics
+    rows, cols = np.nonzero(scene.valid_depth)
+    rays = np.stack([(cols - k.cx) / k.fx, (rows - k.cy) / k.fy, np.ones(len(rows))], axis=1)
+    with np.errstate(divide="ignore"):
+        crossing_z = -surface.offset_m / (rays @ surface.normal)
+    points = rays * scene.depth_m[rows, cols, None].astype(np.float64)
+    crossings = rays * np.where(crossing_z > 0, crossing_z, 0.0)[:, None]
+    return points, crossing_z, surface.to_plane_uv(crossings)
+
+
+def _tree(uv_m: np.ndarray) -> cKDTree | None:
+    return cKDTree(uv_m) if len(uv_m) else None
+
+
+@dataclass(frozen=True, eq=False)
+class _PlaneEvidence:
+    """What the depth shows about one plane: where it is seen through, and where it is hidden
+    behind something standing on it (k-d trees over plane coordinates, or None)."""
+
+    see_through: cKDTree | None
+    hidden: cKDTree | None
+
+
+def _plane_evidence(
+    scene: Scene, surface: SupportSurface, hull: Polygon, clearance_m: float
+) -> _PlaneEvidence:
+    """Crossings of pixel rays with the plane within 0.5 m of ``hull``. "See-through" where the
+    scene is seen more than the noise tolerance beyond the plane: no support there. "Hidden"
+    where the pixel sees a point above the plane whose foot lies inside ``hull``: something
+    standing on the surface hides the surface behind it."""
+    points, crossing_z, crossing_uv = _ray_crossings(scene, surface)
+    near = (crossing_z > 0) & shapely.contains_xy(hull.buffer(0.5), crossing_uv[:, 0], crossing_uv[:, 1])
+    tolerance = np.maximum(clearance_m, 3.0 * depth_noise_sigma_m(np.where(near, crossing_z, 0.0)))
+    beyond = near & (points[:, 2] > crossing_z + tolerance)
+    foot = surface.to_plane_uv(points)
+    standing = (surface.height_m(points) > clearance_m) & shapely.contains_xy(hull, foot[:, 0], foot[:, 1])
+    hidden = near & standing & (points[:, 2] < crossing_z)
+    return _PlaneEvidence(_tree(crossing_uv[beyond]), _tree(crossing_uv[hidden]))
+
+
 @dataclass(frozen=True, eq=False)
 class PlacementSpace:
     """Where objects may stand in one scene; built once per scene and reused for every image.
+
+    Support: a footprint point is supported where it lies on the visible outline of a
+    surface of its plane (holes excluded), or where the surface is hidden behind something
+    standing on it (within ``hidden_support_gap_m`` of a hidden plane point: the table is
+    taken to go on behind the fruit bowl), and nowhere the camera sees through the plane.
+    A footprint on hidden support must have no scene point above it at any height, as
+    nothing is known of what is under a seen point there.
 
     Attributes:
         surfaces: the target support surfaces.
         pixel_indices: per surface, the flat image indices (N,) of its mask pixels.
         pixel_uv_m: per surface, plane coordinates (N, 2) where those pixels' rays meet it.
         obstacles: per surface, the scene points more than ``clearance_m`` above it.
+        same_plane: per surface, the indices of the surfaces on its plane (itself first of all
+            of them by index).
+        outline: per surface, the union of the visible outlines on its plane.
+        hull: per surface, the convex hull of ``outline``.
+        evidence: per surface, where its plane is seen through or hidden.
     """
 
     surfaces: tuple[SupportSurface, ...]
     pixel_indices: tuple[np.ndarray, ...]
     pixel_uv_m: tuple[np.ndarray, ...]
     obstacles: tuple[_Obstacles, ...]
+    same_plane: tuple[tuple[int, ...], ...]
+    outline: tuple[shapely.Geometry, ...]
+    hull: tuple[Polygon, ...]
+    evidence: tuple[_PlaneEvidence, ...]
 
     @property
     def pixel_offsets(self) -> np.ndarray:
         """Cumulative pixel counts (len(surfaces) + 1,) for drawing one pixel over all surfaces."""
         return np.cumsum([0] + [len(p) for p in self.pixel_indices])
+
+    @property
+    def hull_areas_m2(self) -> np.ndarray:
+        """Area (len(surfaces),) of each plane's hull, given to the plane's first surface only."""
+        return np.array(
+            [
+                h.area if g[0] == i else 0.0
+                for i, (h, g) in enumerate(zip(self.hull, self.same_plane, strict=True))
+            ]
+        )
+
+    def support(self, index: int, points_uv_m: np.ndarray, gap_m: float) -> str | None:
+        """How plane points (N, 2) are supported on surface ``index``'s plane: "seen" (all on
+        the visible outline), "hidden" (some only on hidden support), or None (not all)."""
+        inside = shapely.contains_xy(self.outline[index], points_uv_m[:, 0], points_uv_m[:, 1])
+        if inside.all():
+            return "seen"
+        hidden = self.evidence[index].hidden
+        if hidden is None:
+            return None
+        distance, _ = hidden.query(points_uv_m[~inside], distance_upper_bound=gap_m)
+        return "hidden" if np.isfinite(distance).all() else None
+
+    def seen_through(self, index: int, uv_m: np.ndarray, radius_m: float) -> bool:
+        """Whether the camera sees past the plane anywhere within ``radius_m`` of ``uv_m``."""
+        tree = self.evidence[index].see_through
+        return tree is not None and tree.query_ball_point(uv_m, radius_m, return_length=True) > 0
+
+
+def _same_plane(a: SupportSurface, b: SupportSurface) -> bool:
+    return abs(a.offset_m - b.offset_m) < 1e-3 and float(a.normal @ b.normal) > np.cos(np.radians(0.1))
+
+
+def _outline_on(surface: SupportSurface, other: SupportSurface) -> shapely.Geometry:
+    """``other``'s outline in ``surface``'s plane coordinates (the two share a plane)."""
+    return shapely.transform(other.polygon, lambda uv: surface.to_plane_uv(other.from_plane_uv(uv)))
 
 
 def placement_space(
@@ -144,12 +242,55 @@ def placement_space(
         on_plane = surface.pixels_on_plane_m(np.stack([cols, rows], axis=1), scene.intrinsics)
         pixel_indices.append(flat)
         pixel_uv.append(surface.to_plane_uv(on_plane))
+    groups = tuple(tuple(j for j, other in enumerate(surfaces) if _same_plane(s, other)) for s in surfaces)
+    outlines: list[shapely.Geometry] = []
+    hulls: list[Polygon] = []
+    evidence: list[_PlaneEvidence] = []
+    for index, surface in enumerate(surfaces):
+        outline = shapely.union_all([_outline_on(surface, surfaces[j]) for j in groups[index]])
+        shapely.prepare(outline)
+        outlines.append(outline)
+        hulls.append(outline.convex_hull)
+        evidence.append(_plane_evidence(scene, surface, hulls[-1], clearance_m))
     return PlacementSpace(
         tuple(surfaces),
         tuple(pixel_indices),
         tuple(pixel_uv),
         tuple(_obstacles(points, s, clearance_m) for s in surfaces),
+        groups,
+        tuple(outlines),
+        tuple(hulls),
+        tuple(evidence),
     )
+
+
+def _draw_position(space: PlacementSpace, rng: np.random.Generator, positions: str) -> tuple[int, np.ndarray]:
+    """A surface index and base centre (plane coordinates) drawn as ``positions`` says."""
+    if positions == "pixels":
+        offsets = space.pixel_offsets
+        draw = int(rng.integers(offsets[-1]))
+        index = int(np.searchsorted(offsets, draw, side="right") - 1)
+        return index, space.pixel_uv_m[index][draw - offsets[index]]
+    areas = space.hull_areas_m2
+    index = int(rng.choice(len(areas), p=areas / areas.sum()))
+    hull = space.hull[index]
+    low, high = np.array(hull.bounds[:2]), np.array(hull.bounds[2:])
+    while True:
+        uv = rng.uniform(low, high)
+        if shapely.contains_xy(hull, uv[0], uv[1]):
+            return index, uv
+
+
+def _disc_points(centre_uv_m: np.ndarray, radius_m: float) -> np.ndarray:
+    """The centre and two rings (8 and 16 points) of a disc, plane coordinates (25, 2)."""
+    rings = [
+        fraction * radius_m * np.stack([np.cos(a), np.sin(a)], axis=1)
+        for fraction, a in (
+            (0.5, np.linspace(0, 2 * np.pi, 8, endpoint=False)),
+            (1.0, np.linspace(0, 2 * np.pi, 16, endpoint=False)),
+        )
+    ]
+    return centre_uv_m + np.concatenate([np.zeros((1, 2)), *rings])
 
 
 def _choose_rest(asset: ObjectAsset, rng: np.random.Generator, upright_probability: float) -> RestingPose:
@@ -192,20 +333,20 @@ def _place_one(
     """One placement of ``asset`` clear of the scene and of ``placed``, or None after the attempts."""
     rest = _choose_rest(asset, rng, params.upright_probability)
     radius = rest.footprint_radius_m + params.margin_m
-    offsets = space.pixel_offsets
     for _ in range(params.attempts_per_object):
-        draw = int(rng.integers(offsets[-1]))
-        index = int(np.searchsorted(offsets, draw, side="right") - 1)
+        index, uv = _draw_position(space, rng, params.positions)
         surface = space.surfaces[index]
-        uv = space.pixel_uv_m[index][draw - offsets[index]]
         if asset.is_sprite:
             jitter = np.radians(params.sprite_yaw_jitter_deg)
             yaw = facing_yaw(surface, uv) + float(rng.uniform(-jitter, jitter))
         else:
             yaw = float(rng.uniform(0.0, 2.0 * np.pi))
-        if not surface.polygon.contains(shapely.Point(uv).buffer(radius, 32)):
+        support = space.support(index, _disc_points(uv, radius), params.hidden_support_gap_m)
+        if support is None or space.seen_through(index, uv, radius):
             continue
-        if space.obstacles[index].blocks(uv, radius, rest.height_m + params.margin_m):
+        # over hidden support nothing is known under a seen point (a box's top): any blocks
+        top = rest.height_m + params.margin_m if support == "seen" else np.inf
+        if space.obstacles[index].blocks(uv, radius, top):
             continue
         base = surface.from_plane_uv(uv)
         if any(
@@ -217,12 +358,6 @@ def _place_one(
     return None
 
 
-def shortfall(placed: int, asked: int, asset: ObjectAsset, params: PlacementParams) -> str:
-    """The reason recorded when no free spot was found for the next object."""
-    attempts = params.attempts_per_object
-    return f"placed {placed} of {asked}: no free spot for {asset.name} after {attempts} attempts"
-
-
 def draw_placement(
     space: PlacementSpace,
     assets: list[ObjectAsset],
@@ -230,34 +365,11 @@ def draw_placement(
     params: PlacementParams,
     placed: tuple[Placement, ...],
 ) -> tuple[ObjectAsset, Placement | None]:
-    """One asset drawn uniformly and its placement clear of ``placed`` (None if no spot was found)."""
+    """One asset drawn uniformly and its placement clear of ``placed`` (None if no spot was found).
+
+    Base centres are drawn as ``params.positions`` says. The footprint disc is supported
+    (see PlacementSpace), meets no other object's cylinder, and contains no scene point
+    between ``clearance_m`` and the object's height (plus margin) above the surface.
+    """
     asset = assets[int(rng.integers(len(assets)))]
     return asset, _place_one(space, asset, rng, params, list(placed))
-
-
-def sample_placements(
-    space: PlacementSpace,
-    assets: list[ObjectAsset],
-    count: int,
-    rng: np.random.Generator,
-    params: PlacementParams = PlacementParams(),
-) -> PlacementResult:
-    """Place ``count`` objects (assets drawn uniformly) in ``space``.
-
-    Base centres are drawn uniformly over the surfaces' image pixels, as the RSS 2017
-    paper's SP positions are, so nearby surfaces get as many objects as they show.
-    Every footprint lies inside its surface polygon, overlaps no other footprint,
-    and contains no scene point between ``clearance_m`` and the object's height
-    (plus margin) above the surface.
-    """
-    if count <= 0:
-        return PlacementResult((), None)
-    if not space.surfaces or not assets:
-        return PlacementResult((), "no support surface" if not space.surfaces else "no objects to place")
-    placed: tuple[Placement, ...] = ()
-    for _ in range(count):
-        asset, placement = draw_placement(space, assets, rng, params, placed)
-        if placement is None:
-            return PlacementResult(placed, shortfall(len(placed), count, asset, params))
-        placed = (*placed, placement)
-    return PlacementResult(placed, None)

@@ -12,7 +12,8 @@ from scene3d.annotate import tight_box
 from scene3d.compose import OcclusionParams
 from scene3d.io.catalog import load_scene
 from scene3d.library import bottle, cereal_box, mug, soda_can
-from scene3d.pipeline import analyse_scene, make_composite
+from scene3d.pipeline import CompositeParams, analyse_scene, make_composite, overlap_share
+from scene3d.placement import placement_space
 from scene3d.scene import Scene
 
 from scenes import room_frame
@@ -59,17 +60,26 @@ def test_composite_invariants(renderer, seed: int, count: int, name: str) -> Non
     # every placed object is at least 10% visible, counting any part beyond the image as hidden
     assert len(composite.annotations) == len(composite.placements)
     assert all(a.visib_fract >= 0.1 for a in composite.annotations)
-    # every placed object rests on its surface (its lowest point on the plane, nothing below it)
-    # with its footprint inside the surface; no two objects' bounding cylinders (about the
-    # gravity axis through their base) intersect, on one surface or across surfaces
+    # every placed object rests on its surface (its lowest point on the plane, nothing below it);
+    # every point under it is on the surface's visible outline, or hidden from the camera
+    # (something nearer in the depth), never where the camera sees past the plane; no two
+    # objects' bounding cylinders (about the gravity axis through their base) intersect
     up = -geometry.gravity.down
+    outline = placement_space(scene, geometry.targets).outline
     cylinders = []
     for placement in composite.placements:
         surface = geometry.targets[placement.surface_index]
         vertices = placement.asset.mesh.vertices @ placement.pose[:3, :3].T + placement.pose[:3, 3]
         heights = surface.height_m(vertices)
         assert abs(heights.min()) < 1e-6
-        assert surface.polygon.contains(shapely.MultiPoint(surface.to_plane_uv(vertices)).convex_hull)
+        footprint = shapely.MultiPoint(surface.to_plane_uv(vertices)).convex_hull
+        under = np.vstack([shapely.get_coordinates(footprint.segmentize(0.005)), placement.base_uv_m])
+        off_outline = under[~shapely.contains_xy(outline[placement.surface_index], under[:, 0], under[:, 1])]
+        plane_points = surface.from_plane_uv(off_outline)
+        cols, rows = np.round(scene.intrinsics.project(plane_points)).astype(int).T
+        seen = (cols >= 0) & (cols < scene.intrinsics.width) & (rows >= 0) & (rows < scene.intrinsics.height)
+        depth = scene.depth_m[rows[seen], cols[seen]]
+        assert np.all((depth == 0) | (depth < plane_points[seen, 2] + tolerance[rows[seen], cols[seen]]))
         base = surface.from_plane_uv(placement.base_uv_m)
         radial = vertices - base - np.outer((vertices - base) @ up, up)
         cylinders.append((base, np.linalg.norm(radial, axis=1).max(), (vertices - base) @ up))
@@ -91,3 +101,38 @@ def test_same_seed_same_composite(renderer, name: str) -> None:
     np.testing.assert_array_equal(first.instances, second.instances)
     third = make_composite(scene, geometry, ASSETS, 5, np.random.default_rng([7, 1]), renderer)
     assert not np.array_equal(first.instances, third.instances)
+
+
+def pair_overlaps(composite) -> list[float]:
+    masks = [a.amodal_mask for a in composite.annotations]
+    return [overlap_share(a, b) for i, a in enumerate(masks) for b in masks[:i]]
+
+
+def test_the_papers_overlap_cap_holds_between_every_pair(renderer) -> None:
+    scene, geometry = scene_and_geometry("room")
+    capped, uncapped = [], []
+    for seed in range(3):
+        for cap, found in ((0.4, capped), (None, uncapped)):
+            params = CompositeParams(max_overlap=cap, sensor=None)
+            composite = make_composite(
+                scene, geometry, ASSETS, 8, np.random.default_rng([3, seed]), renderer, params=params
+            )
+            found.extend(pair_overlaps(composite))
+    assert max(capped) <= 0.4
+    assert max(uncapped) > 0.4, "without the cap some pairs overlap more, or the test shows nothing"
+
+
+def test_a_high_visibility_floor_and_an_exhausted_budget(renderer) -> None:
+    scene, geometry = scene_and_geometry("demo_kitchen_0001")
+    strict = CompositeParams(min_visib_fract=0.9, sensor=None)
+    composite = make_composite(scene, geometry, ASSETS, 6, np.random.default_rng(5), renderer, params=strict)
+    assert all(a.visib_fract >= 0.9 for a in composite.annotations)
+    no_overlap = CompositeParams(max_overlap=0.0, rejection_budget=5, sensor=None)
+    crowded = make_composite(
+        scene, geometry, ASSETS, 40, np.random.default_rng(5), renderer, params=no_overlap
+    )
+    assert len(crowded.placements) < 40
+    assert crowded.shortfall_reason.startswith(
+        f"placed {len(crowded.placements)} of 40: 5 candidates rejected"
+    )
+    assert "overlapping another object by more than 0%" in crowded.shortfall_reason

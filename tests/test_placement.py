@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+import re
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import shapely
 
 from scene3d.library import cereal_box, soda_can
-from scene3d.objects import sprite_asset
-from scene3d.pipeline import analyse_scene
-from scene3d.placement import PlacementParams, placement_space, sample_placements, upright_pose
+from scene3d.objects import ObjectAsset, sprite_asset
+from scene3d.pipeline import CompositeParams, analyse_scene, make_composite
+from scene3d.placement import Placement, PlacementParams, draw_placement, placement_space, upright_pose
 from scene3d.scene import Scene
 from scene3d.synthetic import box, raycast
 
@@ -29,6 +32,25 @@ def room_with_crate() -> Scene:
     return Scene("crate", rgb, hits.depth_m, NYU, gravity=down)
 
 
+def place(
+    scene: Scene,
+    assets: list[ObjectAsset],
+    count: int,
+    seed: int,
+    params: PlacementParams = PlacementParams(),
+) -> tuple[list[Placement], bool]:
+    """Up to ``count`` placements on the scene's targets, and whether drawing ran out of free spots."""
+    space = placement_space(scene, analyse_scene(scene).targets)
+    rng = np.random.default_rng(seed)
+    placed: list[Placement] = []
+    while len(placed) < count:
+        _, placement = draw_placement(space, assets, rng, params, tuple(placed))
+        if placement is None:
+            return placed, True
+        placed.append(placement)
+    return placed, False
+
+
 def to_world(points_m: np.ndarray) -> np.ndarray:
     return points_m @ WORLD_FROM_CAMERA[:3, :3].T + WORLD_FROM_CAMERA[:3, 3]
 
@@ -39,11 +61,11 @@ def test_cans_stand_on_the_table_or_the_crate_never_through_it() -> None:
     # the table top and the crate's top (0.12 m^2) are both support surfaces
     assert sorted(round(1.4 - s.camera_height_m, 2) for s in geometry.targets) == [0.75, 0.95]
     can = soda_can()
-    result = sample_placements(placement_space(scene, geometry.targets), [can], 25, np.random.default_rng(1))
-    assert len(result.placements) >= 15
+    placements, _ = place(scene, [can], 25, 1)
+    assert len(placements) >= 15
     table, crate = shapely.box(-0.6, 1.0, 0.5, 1.8), shapely.box(-0.3, 1.2, 0.1, 1.5)
     heights = []
-    for placement in result.placements:
+    for placement in placements:
         vertices = to_world(can.mesh.vertices @ placement.pose[:3, :3].T + placement.pose[:3, 3])
         lowest = vertices[:, 2].min()  # upright or lying, the can rests on the surface
         on_crate = abs(lowest - 0.95) < 0.002
@@ -55,25 +77,31 @@ def test_cans_stand_on_the_table_or_the_crate_never_through_it() -> None:
     assert heights.count(0.75) >= 10
 
 
-def test_a_full_table_reports_its_shortfall() -> None:
+def test_a_full_table_runs_out_of_free_spots() -> None:
+    placements, ran_out = place(room_with_crate(), [soda_can()], 400, 2)
+    assert ran_out and 20 < len(placements) < 400
+
+
+def test_a_full_table_reports_its_shortfall(renderer) -> None:
     scene = room_with_crate()
-    geometry = analyse_scene(scene)
-    result = sample_placements(
-        placement_space(scene, geometry.targets), [soda_can()], 400, np.random.default_rng(2)
+    params = CompositeParams(placement=PlacementParams(positions="pixels"), sensor=None)
+    composite = make_composite(
+        scene, analyse_scene(scene), [soda_can()], 400, np.random.default_rng(2), renderer, params=params
     )
-    assert 20 < len(result.placements) < 400
-    assert result.shortfall_reason.startswith(f"placed {len(result.placements)} of 400")
+    assert 20 < len(composite.placements) < 400
+    reason = composite.shortfall_reason
+    assert reason.startswith(f"placed {len(composite.placements)} of 400: 20 candidates rejected (")
+    counts = re.findall(r"(\d+) (no free spot for soda_can_0|under 10% visible)", reason)
+    assert sum(int(n) for n, _ in counts) == 20 and "no free spot for soda_can_0" in reason
 
 
-def test_nothing_to_place_on() -> None:
+def test_nothing_to_place_on(renderer) -> None:
     scene = room_with_crate()
-    assert sample_placements(
-        placement_space(scene, []), [soda_can()], 3, np.random.default_rng(0)
-    ).shortfall_reason == ("no support surface")
+    geometry = replace(analyse_scene(scene), targets=())
+    composite = make_composite(scene, geometry, [soda_can()], 3, np.random.default_rng(0), renderer)
+    assert composite.shortfall_reason == "no support surface" and composite.placements == ()
     assert (
-        sample_placements(
-            placement_space(scene, []), [soda_can()], 0, np.random.default_rng(0)
-        ).shortfall_reason
+        make_composite(scene, geometry, [soda_can()], 0, np.random.default_rng(0), renderer).shortfall_reason
         is None
     )
 
@@ -93,13 +121,12 @@ def test_upright_pose_is_a_rotation_about_the_normal() -> None:
 
 def test_sprites_face_the_camera() -> None:
     scene = room_with_crate()
-    geometry = analyse_scene(scene)
     rgba = np.zeros((60, 40, 4), np.uint8)
     rgba[..., 3] = 255
     card = sprite_asset("card", "card", rgba, 0.15)
-    result = sample_placements(placement_space(scene, geometry.targets), [card], 8, np.random.default_rng(4))
-    assert len(result.placements) == 8
-    for placement in result.placements:
+    placements, _ = place(scene, [card], 8, 4)
+    assert len(placements) == 8
+    for placement in placements:
         printed_side = -placement.pose[:3, 1]
         to_camera = -placement.pose[:3, 3]
         level = to_camera - (to_camera @ placement.pose[:3, 2]) * placement.pose[:3, 2]
@@ -126,10 +153,8 @@ def test_upright_probability(upright: float, expect_upright: bool) -> None:
     scene = room_with_crate()
     geometry = analyse_scene(scene)
     params = PlacementParams(upright_probability=upright)
-    result = sample_placements(
-        placement_space(scene, geometry.targets), [cereal_box(1)], 6, np.random.default_rng(3), params
-    )
-    assert result.placements
-    for placement in result.placements:
+    placements, _ = place(scene, [cereal_box(1)], 6, 3, params)
+    assert placements
+    for placement in placements:
         surface = geometry.targets[placement.surface_index]
         assert (placement.pose[:3, 2] @ surface.normal > 0.999) == expect_upright

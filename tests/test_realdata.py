@@ -9,15 +9,18 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from scene3d.compose import OcclusionParams
 from scene3d.geometry import scene_points
 from scene3d.io.folder import load_scene_folder
-from scene3d.library import soda_can
-from scene3d.pipeline import analyse_scene, make_composite
+from scene3d.library import mug, soda_can
+from scene3d.pipeline import CompositeParams, analyse_scene, make_composite
+from scene3d.placement import PlacementParams
 
 from conftest import tabletop_scene
 
 
-def test_cans_rest_on_the_real_table(realdata, renderer) -> None:
+@pytest.mark.parametrize("positions", ["pixels", "area"])
+def test_cans_rest_on_the_real_table(realdata, renderer, positions: str) -> None:
     scene = tabletop_scene(realdata, 0)
     geometry = analyse_scene(scene)
     table = np.zeros(scene.depth_m.shape, bool)
@@ -28,32 +31,48 @@ def test_cans_rest_on_the_real_table(realdata, renderer) -> None:
     table_plane = geometry.targets[0].offset_m
     on_table = tuple(s for s in geometry.targets if s.offset_m == table_plane)
     geometry = replace(geometry, targets=on_table)
-    composite = make_composite(scene, geometry, [soda_can(0)], 6, np.random.default_rng(3), renderer)
+    params = CompositeParams(placement=PlacementParams(positions=positions))
+    composite = make_composite(
+        scene, geometry, [soda_can(0)], 6, np.random.default_rng(3), renderer, params=params
+    )
     assert len(composite.placements) == 6
-    assert len(composite.annotations) >= 5
+    assert len(composite.annotations) == 6
+    tolerance = OcclusionParams().tolerance_m(scene.depth_m)
     for placement in composite.placements:
         surface = geometry.targets[placement.surface_index]
         base = placement.pose[:3, 3]
         assert abs(surface.height_m(base)) < 0.01
-        # the base rim projects into the table region of the image
+        # the base rim projects into the image, onto the table region or behind something nearer
         angles = np.linspace(0, 2 * np.pi, 16, endpoint=False)
         rim_uv = placement.base_uv_m + placement.asset.footprint_radius_m * np.stack(
             [np.cos(angles), np.sin(angles)], axis=1
         )
-        rim_pixels = np.round(scene.intrinsics.project(surface.from_plane_uv(rim_uv))).astype(int)
-        inside = (
-            (rim_pixels[:, 0] >= 0)
-            & (rim_pixels[:, 0] < 640)
-            & (rim_pixels[:, 1] >= 0)
-            & (rim_pixels[:, 1] < 480)
-        )
-        assert inside.all()
-        assert table[rim_pixels[:, 1], rim_pixels[:, 0]].mean() >= 0.9
+        rim = surface.from_plane_uv(rim_uv)
+        cols, rows = np.round(scene.intrinsics.project(rim)).astype(int).T
+        assert ((cols >= 0) & (cols < 640) & (rows >= 0) & (rows < 480)).all()
+        depth = scene.depth_m[rows, cols]
+        hidden = (depth > 0) & (depth < rim[:, 2] - tolerance[rows, cols])
+        on_table = table[rows, cols]
+        assert (on_table | hidden).mean() >= 0.9
+        if positions == "pixels":
+            assert on_table.mean() >= 0.9
         # and it lies within 1 cm of the measured table points around it, not just of the fitted plane
-        near_uv = np.linalg.norm(surface.to_plane_uv(points) - placement.base_uv_m, axis=-1) < 0.06
+        near_uv = np.linalg.norm(surface.to_plane_uv(points) - placement.base_uv_m, axis=-1) < 0.15
         local = points[near_uv & usable & table]
         assert len(local) > 50
         assert abs(np.median(surface.height_m(local))) < 0.01
+
+
+def test_cans_on_the_real_table_stand_behind_its_clutter(realdata, renderer) -> None:
+    scene = tabletop_scene(realdata, 0)
+    geometry = analyse_scene(scene)
+    hidden_by_scene = []
+    for seed in range(4):
+        composite = make_composite(
+            scene, geometry, [soda_can(0), mug(1)], 6, np.random.default_rng(seed), renderer
+        )
+        hidden_by_scene += [a for a in composite.annotations if a.truncation == 0 and a.visib_fract < 0.9]
+    assert hidden_by_scene, "with positions over the whole table, some objects stand behind the fruit bowl"
 
 
 def test_bundlefusion_frame_loads_as_a_scene_folder_in_millimetres(realdata, tmp_path) -> None:

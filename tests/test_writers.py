@@ -1,4 +1,4 @@
-"""YOLO and VOC outputs agree with the COCO boxes they are written beside."""
+"""YOLO, VOC and BOP outputs agree with the COCO annotations they are written beside."""
 
 from __future__ import annotations
 
@@ -6,7 +6,12 @@ import json
 import xml.etree.ElementTree as ElementTree
 from pathlib import Path
 
+import numpy as np
 import pytest
+import trimesh
+from pycocotools.coco import COCO
+
+from scene3d.io.images import read_image
 
 from tests_support import run_cli
 
@@ -28,7 +33,7 @@ def dataset(tmp_path_factory) -> Path:
             "--assets",
             "soda_can,mug,bottle",
             "--formats",
-            "coco,yolo,voc",
+            "coco,yolo,voc,bop",
             "--out",
             str(out),
         ]
@@ -108,3 +113,51 @@ def test_unknown_format_is_one_line(capsys, tmp_path: Path) -> None:
     )
     assert code == 2 and err.count("\n") == 1 and "unknown format(s) kitti" in err
     assert not (tmp_path / "o").exists()
+
+
+def test_bop_ground_truth_matches_coco(dataset: Path) -> None:
+    coco_json, boxes = coco_boxes(dataset)
+    coco = COCO(str(dataset / "coco.json"))
+    scene = dataset / "bop" / "train" / "000000"
+    gt = json.loads((scene / "scene_gt.json").read_text())
+    info = json.loads((scene / "scene_gt_info.json").read_text())
+    camera = json.loads((scene / "scene_camera.json").read_text())
+    models = json.loads((dataset / "bop" / "models" / "models_info.json").read_text())
+    assert sorted(gt, key=int) == [str(image["id"]) for image in coco_json["images"]]
+    seen = 0
+    for image in coco_json["images"]:
+        key, stem = str(image["id"]), f"{image['id']:06d}"
+        assert (scene / "rgb" / f"{stem}.png").read_bytes() == (dataset / image["file_name"]).read_bytes()
+        assert (scene / "depth" / f"{stem}.png").read_bytes() == (dataset / image["depth_file"]).read_bytes()
+        k = np.array(camera[key]["cam_K"]).reshape(3, 3)
+        expected = boxes.get(image["id"], [])
+        assert len(gt[key]) == len(info[key]) == len(expected)
+        for number, (entry, gt_info, annotation) in enumerate(zip(gt[key], info[key], expected, strict=True)):
+            assert entry["cam_R_m2c"] == annotation["pose"]["R"]
+            np.testing.assert_allclose(
+                entry["cam_t_m2c"], np.array(annotation["pose"]["t_m"]) * 1000, atol=1e-5
+            )
+            visib = read_image(scene / "mask_visib" / f"{stem}_{number:06d}.png") > 0
+            amodal = read_image(scene / "mask" / f"{stem}_{number:06d}.png") > 0
+            np.testing.assert_array_equal(visib, coco.annToMask(annotation).astype(bool))
+            assert not np.any(visib & ~amodal)
+            assert gt_info["bbox_visib"] == annotation["bbox"]
+            assert gt_info["bbox_obj"] == annotation["amodal_bbox"]
+            assert gt_info["px_count_visib"] == visib.sum() == annotation["area"]
+            assert gt_info["px_count_all"] >= amodal.sum()
+            assert gt_info["visib_fract"] == round(gt_info["px_count_visib"] / gt_info["px_count_all"], 6)
+            # the millimetre model, projected with the pose and camera, spans the amodal box
+            model = trimesh.load(dataset / "bop" / "models" / f"obj_{entry['obj_id']:06d}.ply", process=False)
+            rotation = np.array(entry["cam_R_m2c"]).reshape(3, 3)
+            points = model.vertices @ rotation.T + np.array(entry["cam_t_m2c"])
+            uv = points[:, :2] / points[:, 2:] * np.diag(k)[:2] + k[:2, 2]
+            x, y, w, h = gt_info["bbox_obj"]
+            # (pixel centres covered lie inside the projection, within 2 px of its extremes)
+            assert np.all(uv.min(axis=0) <= np.array([x, y]) + 1e-3)
+            assert np.all(uv.max(axis=0) >= np.array([x + w - 1, y + h - 1]) - 1e-3)
+            assert np.all(np.array([x, y]) - uv.min(axis=0) < 2)
+            assert np.all(uv.max(axis=0) - np.array([x + w - 1, y + h - 1]) < 2)
+            size = np.array([models[str(entry["obj_id"])][f"size_{a}"] for a in "xyz"])
+            assert size.max() <= models[str(entry["obj_id"])]["diameter"] <= np.linalg.norm(size) + 1e-6
+            seen += 1
+    assert seen >= 5

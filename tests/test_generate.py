@@ -1,0 +1,165 @@
+"""scene3d generate: the same bytes for any worker count and after a SIGKILL and --resume."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from scene3d.generate import JobConfig, generate
+from scene3d.io.folder import write_scene_folder
+from scene3d.scene import Scene
+from scene3d.synthetic import box, raycast
+
+from scenes import NYU, camera_pose
+from tests_support import run_cli
+
+JOB = JobConfig(
+    scenes=("demo_kitchen_0001", "demo_office_0001"),
+    assets=("soda_can", "mug", "cereal_box"),
+    images=5,
+    objects_per_image=3,
+    seed=11,
+    formats=("coco", "yolo", "voc", "bop"),
+)
+
+
+def tree_bytes(root: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+def assert_same_tree(a: Path, b: Path) -> None:
+    first, second = tree_bytes(a), tree_bytes(b)
+    assert sorted(first) == sorted(second)
+    different = [name for name in first if first[name] != second[name]]
+    assert not different
+
+
+@pytest.fixture(scope="module")
+def one_worker(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("gen") / "one"
+    generate(JOB, out, workers=1)
+    return out
+
+
+def test_two_workers_write_the_same_bytes_as_one(one_worker: Path, tmp_path: Path) -> None:
+    out = tmp_path / "two"
+    generate(JOB, out, workers=2)
+    assert_same_tree(one_worker, out)
+
+
+def test_manifest_and_summary_describe_the_dataset(one_worker: Path) -> None:
+    manifest = json.loads((one_worker / "manifest.json").read_text())
+    summary = json.loads((one_worker / "summary.json").read_text())
+    coco = json.loads((one_worker / "coco.json").read_text())
+    assert manifest["config"] == JOB.to_json()
+    assert [image["seed"] for image in manifest["images"]] == [[11, i] for i in range(5)]
+    # round robin over the usable scenes
+    assert [image["scene_id"] for image in manifest["images"]] == [JOB.scenes[i % 2] for i in range(5)]
+    assert summary["images"] == len(coco["images"]) == 5
+    assert summary["instances"] == len(coco["annotations"]) == sum(summary["instances_per_category"].values())
+    assert summary["images_per_scene"] == {"demo_kitchen_0001": 3, "demo_office_0001": 2}
+    assert summary["scenes_skipped"] == {}
+
+
+def wall_only_scene(folder: Path) -> Path:
+    """A frame that sees nothing but a wall: no support surface."""
+    wall = box((-3, 2.0, -1), (3, 2.1, 3))
+    hits = raycast(NYU, [wall], camera_pose((0, 0, 1), 0.0))
+    scene = Scene("bare_wall", np.full((480, 640, 3), 90, np.uint8), hits.depth_m, NYU)
+    write_scene_folder(scene, folder)
+    return folder
+
+
+def test_a_scene_without_support_is_skipped_with_its_reason(tmp_path: Path) -> None:
+    wall = wall_only_scene(tmp_path / "wall")
+    config = JobConfig(scenes=(str(wall), "demo_shelf_0001"), images=2, objects_per_image=2)
+    summary = generate(config, tmp_path / "out")
+    assert summary["images_per_scene"] == {"demo_shelf_0001": 2}
+    assert list(summary["scenes_skipped"]) == ["bare_wall"]
+    assert "no support surface found" in summary["scenes_skipped"]["bare_wall"]
+
+
+def test_only_unusable_scenes_is_an_error_and_writes_nothing(tmp_path: Path, capsys) -> None:
+    wall = wall_only_scene(tmp_path / "wall")
+    code, _, err = run_cli(capsys, "generate", "--scenes", str(wall), "--out", str(tmp_path / "out"))
+    assert code == 2
+    assert err.count("\n") == 1 and f"{wall}: no support surface found" in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_yaml_config_and_command_line_overrides(tmp_path: Path, capsys) -> None:
+    config = tmp_path / "job.yaml"
+    config.write_text("scenes: [demo_shelf_0001]\nassets: bottle\nimages: 2\nobjects_per_image: 2\nseed: 4\n")
+    out = tmp_path / "out"
+    code, printed, _ = run_cli(capsys, "generate", "--config", str(config), "--n", "1", "--out", str(out))
+    assert code == 0 and "wrote 1 composite(s)" in printed
+    job = json.loads((out / "manifest.json").read_text())["config"]
+    assert (job["images"], job["seed"], job["assets"], job["objects_per_image"]) == (1, 4, ["bottle"], 2)
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("scenes: [demo_shelf_0001]\nimagess: 3\n", "unknown key(s) imagess"),
+        ("scenes: [demo_shelf_0001]\nimages: many\n", "images: expected int, got 'many'"),
+        ("scenes: [demo_shelf_0001]\nupright: 1.5\n", "upright: must be between 0 and 1, got 1.5"),
+        ("scenes: [demo_shelf_0001]\nformats: [coco, kitti]\n", "unknown format(s) kitti"),
+        ("- just\n- a list\n", "must be a mapping of job settings"),
+        ("scenes: [demo_shelf_0001\n", "not valid YAML"),
+        ("images: 3\n", "scenes: no scene given"),
+        ("scenes: [no_such_scene_9]\n", "no_such_scene_9"),
+    ],
+)
+def test_bad_config_files_get_one_line(tmp_path: Path, capsys, text: str, message: str) -> None:
+    config = tmp_path / "job.yaml"
+    config.write_text(text)
+    code, _, err = run_cli(capsys, "generate", "--config", str(config), "--out", str(tmp_path / "out"))
+    assert code == 2
+    assert err.count("\n") == 1 and message in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_an_unfinished_job_needs_resume_and_the_same_config(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "out"
+    args = ["generate", "--scenes", "demo_shelf_0001", "--n", "2", "--out", str(out)]
+    assert run_cli(capsys, *args)[0] == 0
+    (out / "manifest.json").unlink()
+    code, _, err = run_cli(capsys, *args)
+    assert code == 2 and "pass --resume to finish it" in err
+    code, _, err = run_cli(capsys, *args, "--seed", "5", "--resume")
+    assert code == 2 and "different config" in err
+    assert run_cli(capsys, *args, "--resume")[0] == 0
+    assert (out / "manifest.json").is_file()
+
+
+def command(out: Path, *extra: str) -> list[str]:
+    return [
+        sys.executable, "-m", "scene3d", "generate",
+        "--scenes", ",".join(JOB.scenes), "--objects", ",".join(JOB.assets),
+        "--n", str(JOB.images), "--per-image", str(JOB.objects_per_image), "--seed", str(JOB.seed),
+        "--formats", ",".join(JOB.formats), "--out", str(out), *extra,
+    ]  # fmt: skip
+
+
+def test_sigkill_then_resume_gives_the_uninterrupted_bytes(one_worker: Path, tmp_path: Path) -> None:
+    out = tmp_path / "killed"
+    process = subprocess.Popen(command(out), start_new_session=True, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    while len(list((out / "records").glob("*.json"))) < 2 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    os.killpg(process.pid, signal.SIGKILL)
+    process.wait()
+    done = len(list((out / "records").glob("*.json")))
+    assert 2 <= done < JOB.images, "the kill must land mid-run"
+    assert not (out / "manifest.json").exists()
+    finished = subprocess.run(command(out, "--resume"), capture_output=True, text=True, timeout=300)
+    assert finished.returncode == 0, finished.stderr
+    assert_same_tree(one_worker, out)
