@@ -24,6 +24,7 @@ from scene3d.io.objects import UNITS_M, UP_AXES, import_crop, import_mesh
 from scene3d.io.sunrgbd import read_sunrgbd_frame
 from scene3d.io.tum import TUM_INTRINSICS, read_tum_pair, read_tum_sequence
 from scene3d.pipeline import analyse_scene
+from scene3d.placement import POSITIONS
 from scene3d.scene import Scene
 from scene3d.writers.dataset import FORMATS
 from scene3d.writers.planes import draw_planes, planes_summary
@@ -61,6 +62,12 @@ def _add_composite_options(parser: argparse.ArgumentParser) -> None:
         type=_fraction,
         help=f"probability that a mesh stands upright rather than lying in another stable pose "
         f"(default {defaults.upright})",
+    )
+    parser.add_argument(
+        "--positions",
+        choices=POSITIONS,
+        help="where objects stand: area (default: anywhere on a surface, also where it is hidden behind "
+        "things standing on it) or pixels (on visible surface pixels, as the paper's SP)",
     )
     parser.add_argument(
         "--colour-match",
@@ -110,6 +117,7 @@ _COMPOSITE_KEYS = (
     "formats",
     "blend",
     "upright",
+    "positions",
     "colour_match",
     "hole_policy",
     "min_visib_fract",

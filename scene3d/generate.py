@@ -36,7 +36,7 @@ from scene3d.io import catalog
 from scene3d.io.files import write_bytes_atomic
 from scene3d.objects import ObjectAsset
 from scene3d.pipeline import CompositeParams, SceneGeometry, analyse_scene, make_composite
-from scene3d.placement import PlacementParams, PlacementSpace, placement_space
+from scene3d.placement import POSITIONS, PlacementParams, PlacementSpace, placement_space
 from scene3d.render import PyrenderRenderer, Renderer
 from scene3d.scene import Scene
 from scene3d.writers.dataset import FORMATS, DatasetSpec, finish_dataset, read_records, write_image
@@ -55,6 +55,8 @@ class JobConfig:
         blend: blending mode, a key of scene3d.compose.BLENDERS.
         formats: annotation formats besides COCO (see scene3d.writers.dataset.FORMATS).
         upright: probability that a mesh stands upright rather than lying.
+        positions: "area" (over each plane's hull, hidden parts included) or "pixels" (over
+            the visible surface pixels, as the RSS 2017 paper); see PlacementParams.
         colour_match: colour matching strength, 0 (off) to 1.
         hole_policy: a scene3d.compose.HolePolicy value.
         min_visib_fract: objects less visible than this are re-drawn.
@@ -72,6 +74,7 @@ class JobConfig:
     blend: str = "feather"
     formats: tuple[str, ...] = ("coco",)
     upright: float = 0.8
+    positions: str = "area"
     colour_match: float = 0.3
     hole_policy: str = HolePolicy.FILL.value
     min_visib_fract: float = 0.1
@@ -101,6 +104,8 @@ class JobConfig:
         unknown = sorted(set(self.formats) - set(FORMATS))
         if unknown:
             fail("formats", f"unknown format(s) {', '.join(unknown)} (use {', '.join(FORMATS)})")
+        if self.positions not in POSITIONS:
+            fail("positions", f"unknown mode {self.positions!r} (use {', '.join(POSITIONS)})")
         if self.hole_policy not in {p.value for p in HolePolicy}:
             fail("hole_policy", f"unknown policy {self.hole_policy!r}")
         for key in ("upright", "colour_match", "min_visib_fract", "shadow_strength"):
@@ -112,7 +117,7 @@ class JobConfig:
     def composite_params(self) -> CompositeParams:
         """The pipeline parameters this config stands for."""
         return CompositeParams(
-            placement=PlacementParams(upright_probability=self.upright),
+            placement=PlacementParams(upright_probability=self.upright, positions=self.positions),
             occlusion=OcclusionParams(hole_policy=HolePolicy(self.hole_policy)),
             colour_match=self.colour_match,
             shadows=ShadowParams(strength=self.shadow_strength),
@@ -308,19 +313,11 @@ class _Engine:
             return self.pool.imap_unordered(function, tasks)
         return (function(t) for t in tasks)
 
-    def close(self) -> None:
+    def close(self, abort: bool = False) -> None:
+        """Wait for the workers to finish (or, with ``abort``, stop them) and free the renderer."""
         global _WORKER
         if self.pool is not None:
-            self.pool.close()
-            self.pool.join()
-        elif _WORKER is not None:
-            _WORKER.close()
-            _WORKER = None
-
-    def terminate(self) -> None:
-        global _WORKER
-        if self.pool is not None:
-            self.pool.terminate()
+            (self.pool.terminate if abort else self.pool.close)()
             self.pool.join()
         elif _WORKER is not None:
             _WORKER.close()
@@ -399,7 +396,7 @@ def generate(
     """
     config.validate("config")
     refs = expand_scenes(config.scenes, data)
-    catalog.load_objects(list(config.assets), data)
+    assets = catalog.load_objects(list(config.assets), data)
     engine = _Engine(config, data, out, workers)
     try:
         checks = engine.map(_check_scene, list(refs))
@@ -422,10 +419,9 @@ def generate(
                 done[record["index"]] = record
                 bar.update()
     except BaseException:
-        engine.terminate()
+        engine.close(abort=True)
         raise
     engine.close()
-    assets = catalog.load_objects(list(config.assets), data)
     spec = dataset_spec(config, assets, scene_ids)
     finish_dataset(out, done, spec, assets, f"scene3d {__version__}: {len(done)} composites")
     summary = _summary(done, spec, config, skipped)

@@ -20,6 +20,9 @@ from scene3d.geometry import SupportSurface, depth_noise_sigma_m, scene_points
 from scene3d.objects import ObjectAsset, RestingPose
 from scene3d.scene import Scene
 
+POSITIONS = ("area", "pixels")
+"""How base centres may be drawn (see PlacementParams.positions)."""
+
 
 @dataclass(frozen=True)
 class PlacementParams:
