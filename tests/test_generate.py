@@ -149,9 +149,14 @@ def command(out: Path, *extra: str) -> list[str]:
     ]  # fmt: skip
 
 
-def test_sigkill_then_resume_gives_the_uninterrupted_bytes(one_worker: Path, tmp_path: Path) -> None:
+@pytest.mark.parametrize("workers", ["1", "2"])
+def test_sigkill_then_resume_gives_the_uninterrupted_bytes(
+    one_worker: Path, tmp_path: Path, workers: str
+) -> None:
     out = tmp_path / "killed"
-    process = subprocess.Popen(command(out), start_new_session=True, stderr=subprocess.DEVNULL)
+    process = subprocess.Popen(
+        command(out, "--workers", workers), start_new_session=True, stderr=subprocess.DEVNULL
+    )
     deadline = time.monotonic() + 120
     while len(list((out / "records").glob("*.json"))) < 2 and time.monotonic() < deadline:
         time.sleep(0.05)
