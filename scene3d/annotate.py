@@ -58,6 +58,12 @@ def tight_box(mask: np.ndarray, offset_xy: tuple[int, int] = (0, 0)) -> tuple[in
     return x0, y0, int(cols[-1] - cols[0] + 1), int(rows[-1] - rows[0] + 1)
 
 
+def overlap_share(a: np.ndarray, b: np.ndarray) -> float:
+    """``|a & b| / min(|a|, |b|)`` of two boolean masks (0 when either is empty), as in RSS 2017."""
+    smaller = min(int(a.sum()), int(b.sum()))
+    return float((a & b).sum()) / smaller if smaller else 0.0
+
+
 def visibility_fraction(px_count_visib: int, px_count_all: int) -> float:
     """Visible share of an object's full silhouette (0 for an empty silhouette)."""
     return px_count_visib / px_count_all if px_count_all else 0.0

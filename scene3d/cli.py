@@ -12,12 +12,14 @@ from pathlib import Path
 import numpy as np
 
 from scene3d import __version__
+from scene3d.baseline import PAPER_VARIANTS, Variant, parse_variant
+from scene3d.compare import compare
 from scene3d.compose import BLENDERS, HolePolicy
 from scene3d.errors import InputError
 from scene3d.generate import JobConfig, generate, make_config, read_config
 from scene3d.io import catalog, nyu_labeled
 from scene3d.io.fetch import NYU_LABELED_URL, download
-from scene3d.io.files import check_output_dir, staged_dir, write_bytes_atomic
+from scene3d.io.files import check_output_dir, json_bytes, staged_dir, write_bytes_atomic
 from scene3d.io.images import encode_png
 from scene3d.io.nyu_raw import read_nyu_raw
 from scene3d.io.objects import UNITS_M, UP_AXES, import_crop, import_mesh
@@ -25,6 +27,7 @@ from scene3d.io.sunrgbd import read_sunrgbd_frame
 from scene3d.io.tum import TUM_INTRINSICS, read_tum_pair, read_tum_sequence
 from scene3d.pipeline import analyse_scene
 from scene3d.placement import POSITIONS
+from scene3d.render import PyrenderRenderer
 from scene3d.scene import Scene
 from scene3d.writers.dataset import FORMATS
 from scene3d.writers.planes import draw_planes, planes_summary
@@ -143,7 +146,43 @@ def _add_place(commands) -> None:
     )
     place.add_argument("--images", type=_positive_int, default=1, help="composites to make (default 1)")
     place.add_argument("--out", type=Path, required=True, help="output folder (must not exist, or be empty)")
+    place.add_argument(
+        "--no-compare",
+        action="store_false",
+        dest="compare",
+        help="skip the comparison with the 2D baseline (written to OUT/compare/ by default)",
+    )
+    _add_variants_option(place)
     _add_composite_options(place)
+
+
+def _add_variants_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--variants",
+        default="RP-SI-RS,SP-BL-SS",
+        help="comma-separated 2D baseline variants POSITION-BLEND-SCALE (RP|SP, SI|BL, RS|SS, or SF: SS "
+        "corrected for the cameras' focal lengths, ours), or 'paper' for the paper's eight "
+        "(default RP-SI-RS,SP-BL-SS)",
+    )
+
+
+def _add_compare(commands) -> None:
+    compare = commands.add_parser(
+        "compare", help="the 3D compositor against the paper's 2D baseline on one scene, with an HTML report"
+    )
+    compare.add_argument("--scene", required=True, help="scene id or scene folder")
+    compare.add_argument(
+        "--n", type=_positive_int, default=4, dest="images", help="images per method (default 4)"
+    )
+    compare.add_argument("--objects", type=_positive_int, default=4, help="objects per image (default 4)")
+    compare.add_argument(
+        "--assets", default="soda_can,mug,cereal_box,bowl,bottle", help="comma-separated object names"
+    )
+    compare.add_argument(
+        "--out", type=Path, required=True, help="output folder (must not exist, or be empty)"
+    )
+    _add_variants_option(compare)
+    _add_composite_options(compare)
 
 
 def _add_generate(commands) -> None:
@@ -250,6 +289,7 @@ def _parser() -> argparse.ArgumentParser:
     commands = parser.add_subparsers(dest="command", required=True)
     _add_place(commands)
     _add_generate(commands)
+    _add_compare(commands)
     _add_planes(commands)
     _add_scenes(commands)
     _add_objects(commands)
@@ -281,15 +321,58 @@ def _report(summary: dict, out: Path) -> None:
         print(f"scene3d: {count} image(s) short of objects: {reason}", file=sys.stderr)
 
 
+def _variants(text: str) -> list[Variant]:
+    if text.strip().lower() == "paper":
+        return [parse_variant(name) for name in PAPER_VARIANTS]
+    return [parse_variant(name) for name in _split(text)]
+
+
+def _comparison(config: JobConfig, variants: list[Variant], out: Path, data: Path | None) -> None:
+    """Compare the 3D compositor with ``variants`` on the config's one scene; print the numbers."""
+    scene = catalog.load_scene(config.scenes[0], data)
+    geometry = analyse_scene(scene)
+    assets = catalog.load_objects(list(config.assets), data)
+    renderer = PyrenderRenderer()
+    try:
+        metrics = compare(
+            scene, geometry, assets, variants, config.images, config.objects_per_image, config.seed,
+            renderer, out, config.composite_params(),
+        )  # fmt: skip
+    finally:
+        renderer.close()
+    for m in metrics:
+        print(
+            f"{m.method:>9}: {m.depth_order_violation_share:6.1%} of object pixels behind the scene, "
+            f"{m.support_violation_share:4.0%} of objects unsupported, scale error {m.mean_scale_error:.2f}, "
+            f"{m.boxes_with_hidden_parts_share:4.0%} of boxes with hidden parts"
+        )
+
+
 def _place(args: argparse.Namespace) -> int:
     check_output_dir(args.out, args.overwrite)
     values = {"scenes": [args.scene], "assets": _split(args.assets), "images": args.images}
     config = make_config(_config_values(args, {**values, "objects_per_image": args.objects}), "command line")
+    variants = _variants(args.variants) if args.compare else []
     with staged_dir(args.out, args.overwrite) as staging:
         summary = generate(config, staging, overwrite=True, data=args.data_dir)
         if summary["objects_placed"] == 0:
             raise InputError(args.scene, "no object could be placed on its support surfaces")
-    _report(summary, args.out)
+        _report(summary, args.out)
+        if args.compare:
+            _comparison(config, variants, staging / "compare", args.data_dir)
+    if args.compare:
+        print(f"comparison with the 2D baseline: {args.out / 'compare' / 'report.html'}")
+    return 0
+
+
+def _compare(args: argparse.Namespace) -> int:
+    check_output_dir(args.out, args.overwrite)
+    values = {"scenes": [args.scene], "assets": _split(args.assets), "images": args.images}
+    config = make_config(_config_values(args, {**values, "objects_per_image": args.objects}), "command line")
+    variants = _variants(args.variants)
+    with staged_dir(args.out, args.overwrite) as staging:
+        _comparison(config, variants, staging, args.data_dir)
+    print(f"wrote {args.out / 'report.html'}")
     return 0
 
 
@@ -307,7 +390,7 @@ def _planes(args: argparse.Namespace) -> int:
     geometry = analyse_scene(scene)
     summary = planes_summary(scene, geometry)
     with staged_dir(args.out, args.overwrite) as staging:
-        write_bytes_atomic(staging / "planes.json", (json.dumps(summary, indent=1) + "\n").encode())
+        write_bytes_atomic(staging / "planes.json", json_bytes(summary))
         write_bytes_atomic(staging / "planes.png", encode_png(draw_planes(scene, geometry)))
     described = ", ".join(
         f"{s['label'] or s['kind']} {s['area_m2']:.2f} m2"
@@ -438,6 +521,7 @@ def main(argv: list[str] | None = None) -> int:
     handlers = {
         "place": _place,
         "generate": _generate,
+        "compare": _compare,
         "planes": _planes,
         "scenes": _scenes,
         "import": _import,

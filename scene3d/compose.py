@@ -69,22 +69,41 @@ def occluding_depth(scene_depth_m: np.ndarray, params: OcclusionParams) -> np.nd
     return np.where(holes, replacement, scene_depth_m).astype(np.float32)
 
 
-def visible_instances(
-    scene_depth_m: np.ndarray, object_depths_m: list[np.ndarray], params: OcclusionParams
-) -> np.ndarray:
+@dataclass(frozen=True, eq=False)
+class OcclusionReference:
+    """What objects are z-tested against: the scene depth with holes resolved (H, W) and the
+    per-pixel tolerance (H, W), both metres; computed once per scene and params."""
+
+    surface_m: np.ndarray
+    tolerance_m: np.ndarray
+
+
+def occlusion_reference(scene_depth_m: np.ndarray, params: OcclusionParams) -> OcclusionReference:
+    """The OcclusionReference of a scene depth image (H, W) under ``params``."""
+    surface = occluding_depth(scene_depth_m, params)
+    return OcclusionReference(surface, params.tolerance_m(np.where(np.isfinite(surface), surface, 0.0)))
+
+
+def visible_instances_against(reference: OcclusionReference, object_depths_m: list[np.ndarray]) -> np.ndarray:
     """Exclusive instance map (H, W) int32: k + 1 where object k is visible, 0 elsewhere.
 
     ``object_depths_m`` are the objects' own z-depth renders (H, W), 0 where absent.
     """
-    surface = occluding_depth(scene_depth_m, params)
-    tolerance = params.tolerance_m(np.where(np.isfinite(surface), surface, 0.0))
-    nearest = np.full(scene_depth_m.shape, np.inf, dtype=np.float64)
-    instances = np.zeros(scene_depth_m.shape, dtype=np.int32)
+    limit = reference.surface_m + reference.tolerance_m
+    nearest = np.full(limit.shape, np.inf, dtype=np.float64)
+    instances = np.zeros(limit.shape, dtype=np.int32)
     for index, depth in enumerate(object_depths_m):
-        wins = (depth > 0) & (depth <= surface + tolerance) & (depth < nearest)
+        wins = (depth > 0) & (depth <= limit) & (depth < nearest)
         nearest[wins] = depth[wins]
         instances[wins] = index + 1
     return instances
+
+
+def visible_instances(
+    scene_depth_m: np.ndarray, object_depths_m: list[np.ndarray], params: OcclusionParams
+) -> np.ndarray:
+    """visible_instances_against the scene depth (H, W) under ``params``."""
+    return visible_instances_against(occlusion_reference(scene_depth_m, params), object_depths_m)
 
 
 def composite_depth(

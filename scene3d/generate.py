@@ -33,7 +33,7 @@ from scene3d.appearance import SensorParams, ShadowParams
 from scene3d.compose import BLENDERS, HolePolicy, OcclusionParams
 from scene3d.errors import InputError
 from scene3d.io import catalog
-from scene3d.io.files import write_bytes_atomic
+from scene3d.io.files import json_bytes, write_bytes_atomic
 from scene3d.objects import ObjectAsset
 from scene3d.pipeline import CompositeParams, SceneGeometry, analyse_scene, make_composite
 from scene3d.placement import POSITIONS, PlacementParams, PlacementSpace, placement_space
@@ -348,15 +348,11 @@ def _prepare_output(out: Path, config: JobConfig, resume: bool, overwrite: bool)
             raise InputError(out, f"already exists and is not empty ({hint})")
         shutil.rmtree(out)
     out.mkdir(parents=True, exist_ok=True)
-    write_bytes_atomic(job_file, _json_bytes(_job_json(config)))
+    write_bytes_atomic(job_file, json_bytes(_job_json(config)))
 
 
 def _job_json(config: JobConfig) -> dict:
     return {"scene3d_version": __version__, "config": config.to_json()}
-
-
-def _json_bytes(value: object) -> bytes:
-    return (json.dumps(value, indent=1) + "\n").encode()
 
 
 def _summary(records: list[dict], spec: DatasetSpec, config: JobConfig, skipped: dict[str, str]) -> dict:
@@ -425,7 +421,7 @@ def generate(
     spec = dataset_spec(config, assets, scene_ids)
     finish_dataset(out, done, spec, assets, f"scene3d {__version__}: {len(done)} composites")
     summary = _summary(done, spec, config, skipped)
-    write_bytes_atomic(out / "summary.json", _json_bytes(summary))
+    write_bytes_atomic(out / "summary.json", json_bytes(summary))
     manifest = {
         **_job_json(config),
         "seeds": "image i: numpy.random.default_rng([config.seed, i])",
@@ -441,5 +437,5 @@ def generate(
         ],
         "counts": {k: summary[k] for k in ("images", "objects_asked", "objects_placed", "instances")},
     }
-    write_bytes_atomic(out / "manifest.json", _json_bytes(manifest))
+    write_bytes_atomic(out / "manifest.json", json_bytes(manifest))
     return summary

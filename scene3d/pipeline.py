@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import shapely
 
-from scene3d.annotate import Annotation, Silhouette, annotate, silhouette
+from scene3d.annotate import Annotation, Silhouette, annotate, overlap_share, silhouette
 from scene3d.appearance import (
     SensorParams,
     ShadowParams,
@@ -29,8 +29,10 @@ from scene3d.compose import (
     FeatherBlender,
     Layer,
     OcclusionParams,
+    OcclusionReference,
     composite_depth,
-    visible_instances,
+    occlusion_reference,
+    visible_instances_against,
 )
 from scene3d.errors import InputError
 from scene3d.geometry import (
@@ -50,7 +52,7 @@ from scene3d.placement import (
     Placement,
     PlacementParams,
     PlacementSpace,
-    draw_placement,
+    place_asset,
     placement_space,
 )
 from scene3d.render import Lighting, Renderer
@@ -186,14 +188,8 @@ def render_object(
     return RenderedObject(placement, Layer(render.rgb[crop], render.alpha[crop]), render.depth_m[crop], whole)
 
 
-def overlap_share(a: np.ndarray, b: np.ndarray) -> float:
-    """``|a & b| / min(|a|, |b|)`` of two boolean masks (0 when either is empty), as in RSS 2017."""
-    smaller = min(int(a.sum()), int(b.sum()))
-    return float((a & b).sum()) / smaller if smaller else 0.0
-
-
 def _rejection(
-    objects: list[RenderedObject], scene_depth_m: np.ndarray, params: CompositeParams
+    objects: list[RenderedObject], reference: OcclusionReference, params: CompositeParams
 ) -> str | None:
     """Why the last of ``objects`` may not join the others, or None if it may."""
     candidate = objects[-1]
@@ -201,7 +197,7 @@ def _rejection(
         overlap_share(candidate.silhouette.mask, o.silhouette.mask) > params.max_overlap for o in objects[:-1]
     ):
         return f"overlapping another object by more than {params.max_overlap:.0%}"
-    instances = visible_instances(scene_depth_m, [o.depth_m for o in objects], params.occlusion)
+    instances = visible_instances_against(reference, [o.depth_m for o in objects])
     counts = np.bincount(instances.ravel(), minlength=len(objects) + 1)
     for index, rendered in enumerate(objects):
         total = rendered.silhouette.px_count_all
@@ -219,21 +215,25 @@ def _accepted_objects(
     renderer: Renderer,
     lighting: Lighting,
     params: CompositeParams,
+    order: list[ObjectAsset] | None,
+    reference: OcclusionReference,
 ) -> tuple[list[RenderedObject], str | None]:
     """Objects placed and rendered one at a time, each kept only if the visibility and
-    overlap rules still hold for all; and why fewer than ``count`` were kept, if so."""
+    overlap rules still hold for all; and why fewer than ``count`` were kept, if so.
+    Each object is drawn from ``assets``, or is the next of ``order`` if given."""
     if count > 0 and (not space.surfaces or not assets):
         return [], "no support surface" if not space.surfaces else "no objects to place"
     accepted: list[RenderedObject] = []
     rejected: Counter[str] = Counter()
     while len(accepted) < count:
         placed = tuple(o.placement for o in accepted)
-        asset, placement = draw_placement(space, assets, rng, params.placement, placed)
+        asset = assets[int(rng.integers(len(assets)))] if order is None else order[len(accepted)]
+        placement = place_asset(space, asset, rng, params.placement, placed)
         if placement is None:
             reason = f"no free spot for {asset.name}"
         else:
             candidate = render_object(scene.intrinsics, placement, renderer, lighting)
-            reason = _rejection([*accepted, candidate], scene.depth_m, params)
+            reason = _rejection([*accepted, candidate], reference, params)
         if reason is None:
             accepted.append(candidate)
             continue
@@ -277,18 +277,23 @@ def make_composite(
     blender: Blender = FeatherBlender(),
     params: CompositeParams = CompositeParams(),
     space: PlacementSpace | None = None,
+    order: list[ObjectAsset] | None = None,
 ) -> Composite:
     """Place ``count`` objects on the scene's support surfaces and composite them.
 
     ``space`` is the scene's placement space over ``geometry.targets`` (built here if not
-    given; pass it to reuse it across images).
+    given; pass it to reuse it across images). Objects are drawn uniformly from
+    ``assets``, or, with ``order`` (``count`` assets), are those in that order.
     """
     if space is None:
         space = placement_space(scene, geometry.targets, params.placement.clearance_m)
     lighting = Lighting(key_direction=tuple(geometry.gravity.down), key_intensity=params.lighting_intensity)
-    objects, reason = _accepted_objects(scene, space, assets, count, rng, renderer, lighting, params)
+    reference = occlusion_reference(scene.depth_m, params.occlusion)
+    objects, reason = _accepted_objects(
+        scene, space, assets, count, rng, renderer, lighting, params, order, reference
+    )
     depths = [o.depth_m for o in objects]
-    instances = visible_instances(scene.depth_m, depths, params.occlusion)
+    instances = visible_instances_against(reference, depths)
     light = _shadow_light(instances.shape, space, objects, params.shadows)
     background = np.clip(np.round(scene.rgb * light[..., None]), 0, 255).astype(np.uint8)
     layers = match_colour(background, [o.layer for o in objects], instances, params.colour_match)

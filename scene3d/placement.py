@@ -326,14 +326,19 @@ def _collides(
     return bool(np.linalg.norm(across) < radius_m + other.footprint_radius_m + margin_m)
 
 
-def _place_one(
+def place_asset(
     space: PlacementSpace,
     asset: ObjectAsset,
     rng: np.random.Generator,
     params: PlacementParams,
-    placed: list[Placement],
+    placed: tuple[Placement, ...],
 ) -> Placement | None:
-    """One placement of ``asset`` clear of the scene and of ``placed``, or None after the attempts."""
+    """A placement of ``asset`` clear of the scene and of ``placed``, or None after the attempts.
+
+    Base centres are drawn as ``params.positions`` says. The footprint disc is supported
+    (see PlacementSpace), meets no other object's cylinder, and contains no scene point
+    between ``clearance_m`` and the object's height (plus margin) above the surface.
+    """
     rest = _choose_rest(asset, rng, params.upright_probability)
     radius = rest.footprint_radius_m + params.margin_m
     for _ in range(params.attempts_per_object):
@@ -359,20 +364,3 @@ def _place_one(
         pose = upright_pose(surface, uv, yaw) @ rest.transform
         return Placement(asset, pose, index, uv, yaw, rest.footprint_radius_m, rest.height_m)
     return None
-
-
-def draw_placement(
-    space: PlacementSpace,
-    assets: list[ObjectAsset],
-    rng: np.random.Generator,
-    params: PlacementParams,
-    placed: tuple[Placement, ...],
-) -> tuple[ObjectAsset, Placement | None]:
-    """One asset drawn uniformly and its placement clear of ``placed`` (None if no spot was found).
-
-    Base centres are drawn as ``params.positions`` says. The footprint disc is supported
-    (see PlacementSpace), meets no other object's cylinder, and contains no scene point
-    between ``clearance_m`` and the object's height (plus margin) above the surface.
-    """
-    asset = assets[int(rng.integers(len(assets)))]
-    return asset, _place_one(space, asset, rng, params, list(placed))

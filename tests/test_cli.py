@@ -81,10 +81,18 @@ def test_depth_output_is_millimetres_with_objects_in_it(demo_out: Path) -> None:
     assert np.all(depth[instances > 0] > 300)
 
 
+MEASURED = {"compare/timing.json", "compare/timing.html"}
+"""The measured throughput of the comparison: the only files that differ run to run."""
+
+
 def test_same_seed_same_bytes(demo_out: Path, tmp_path: Path) -> None:
     again = tmp_path / "again"
     assert main([*DEMO_ARGS, "--out", str(again)]) == 0
-    assert digest(again) == digest(demo_out)
+    first, second = digest(demo_out), digest(again)
+    assert sorted(first) == sorted(second) and set(first) >= MEASURED
+    assert {k: v for k, v in first.items() if k not in MEASURED} == {
+        k: v for k, v in second.items() if k not in MEASURED
+    }
 
 
 def test_existing_output_needs_overwrite(capsys, demo_out: Path) -> None:

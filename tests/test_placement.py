@@ -12,7 +12,7 @@ import shapely
 from scene3d.library import cereal_box, soda_can
 from scene3d.objects import ObjectAsset, sprite_asset
 from scene3d.pipeline import CompositeParams, analyse_scene, make_composite
-from scene3d.placement import Placement, PlacementParams, draw_placement, placement_space, upright_pose
+from scene3d.placement import Placement, PlacementParams, place_asset, placement_space, upright_pose
 from scene3d.scene import Scene
 from scene3d.synthetic import box, raycast
 
@@ -44,7 +44,8 @@ def place(
     rng = np.random.default_rng(seed)
     placed: list[Placement] = []
     while len(placed) < count:
-        _, placement = draw_placement(space, assets, rng, params, tuple(placed))
+        asset = assets[int(rng.integers(len(assets)))]
+        placement = place_asset(space, asset, rng, params, tuple(placed))
         if placement is None:
             return placed, True
         placed.append(placement)

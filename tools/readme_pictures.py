@@ -4,11 +4,14 @@
 
 demo_kitchen_0001.jpg: ``make demo``'s image 0 as composite, preview, depth and instances.
 builtin_scenes.jpg: one composite per built-in scene.
+comparison.jpg: image 0 of the 3D compositor and of two 2D variants on the demo kitchen, from
+``scene3d compare`` over the paper's eight variants and ours (SP-BL-SF); prints the table.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import tempfile
 from pathlib import Path
@@ -21,10 +24,15 @@ from scene3d.cli import main as scene3d
 DEMO_ARGS = ["--objects", "6", "--assets", "soda_can,mug,cereal_box,bowl,bottle"]
 DEMO_SEED = "31"
 ROOMS = ("dining", "office", "shelf", "kitchen")
+COMPARE_IMAGES = 20
+COMPARE_SHOWN = ("3D", "RP-SI-RS", "SP-BL-SS")
 
 
 def place(scene: str, seed: str, out: Path) -> None:
-    if scene3d(["place", "--scene", scene, *DEMO_ARGS, "--seed", seed, "--out", str(out)]) != 0:
+    if (
+        scene3d(["place", "--scene", scene, *DEMO_ARGS, "--seed", seed, "--no-compare", "--out", str(out)])
+        != 0
+    ):
         sys.exit(f"scene3d place --scene {scene} failed")
 
 
@@ -68,7 +76,32 @@ def main() -> None:
             cv2.resize(grid, (960, 720), interpolation=cv2.INTER_AREA),
             [cv2.IMWRITE_JPEG_QUALITY, 85],
         )
-    print(f"wrote {args.out / 'demo_kitchen_0001.jpg'} and {args.out / 'builtin_scenes.jpg'}")
+        compare_out = Path(temp) / "compare"
+        variants = "RP-SI-RS,RP-SI-SS,RP-BL-RS,RP-BL-SS,SP-SI-RS,SP-SI-SS,SP-BL-RS,SP-BL-SS,SP-BL-SF"
+        command = ["compare", "--scene", "demo_kitchen_0001", "--n", str(COMPARE_IMAGES), "--objects", "4"]
+        if scene3d([*command, "--variants", variants, "--seed", "1", "--out", str(compare_out)]) != 0:
+            sys.exit("scene3d compare failed")
+        shown = [cv2.imread(str(compare_out / m / "previews" / "000000.png")) for m in COMPARE_SHOWN]
+        cv2.imwrite(
+            str(args.out / "comparison.jpg"),
+            cv2.resize(np.hstack(shown), (1440, 360), interpolation=cv2.INTER_AREA),
+            [cv2.IMWRITE_JPEG_QUALITY, 85],
+        )
+        print_table(json.loads((compare_out / "comparison.json").read_text()))
+    print(f"wrote the pictures to {args.out}")
+
+
+def print_table(comparison: dict) -> None:
+    """The comparison as a Markdown table."""
+    print("| method | objects | pixels behind the scene | objects unsupported | scale error |", end="")
+    print(" boxes with hidden parts |")
+    print("|---|---|---|---|---|---|")
+    for m in comparison["methods"]:
+        print(
+            f"| {m['method']} | {m['objects']} | {m['depth_order_violation_share']:.1%} | "
+            f"{m['support_violation_share']:.0%} | {m['mean_scale_error']:.2f} | "
+            f"{m['boxes_with_hidden_parts_share']:.0%} |"
+        )
 
 
 if __name__ == "__main__":

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import shutil
 import tempfile
@@ -24,6 +25,11 @@ def write_bytes_atomic(path: Path, data: bytes) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def json_bytes(value: object) -> bytes:
+    """``value`` as indented JSON text, newline-terminated, UTF-8 bytes (deterministic)."""
+    return (json.dumps(value, indent=1) + "\n").encode()
 
 
 def check_output_dir(out: Path, overwrite: bool) -> None:

@@ -20,13 +20,12 @@ assets in order from 1. Poses are model-to-camera in the OpenCV frame.
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 import trimesh
 
 from scene3d.annotate import Annotation
 from scene3d.camera import Intrinsics
+from scene3d.io.files import json_bytes
 from scene3d.objects import ObjectAsset
 
 SPLIT = "train"
@@ -85,4 +84,4 @@ def model_info(asset: ObjectAsset) -> dict:
 
 def scene_json(entries: dict[int, object]) -> bytes:
     """A BOP per-scene JSON file, keyed by image id as a string."""
-    return (json.dumps({str(k): v for k, v in sorted(entries.items())}, indent=1) + "\n").encode()
+    return json_bytes({str(k): v for k, v in sorted(entries.items())})

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from scene3d.io.files import write_bytes_atomic
+from scene3d.io.files import json_bytes, write_bytes_atomic
 from scene3d.io.images import encode_png
 from scene3d.objects import ObjectAsset
 from scene3d.pipeline import Composite
@@ -61,10 +61,6 @@ class DatasetSpec:
 def depth_to_mm_png(depth_m: np.ndarray) -> bytes:
     """16-bit PNG bytes of depth in millimetres (0 stays 0; beyond 65.535 m clips)."""
     return encode_png(np.clip(np.round(depth_m * 1000.0), 0, 65535).astype(np.uint16))
-
-
-def _json_bytes(value: object) -> bytes:
-    return (json.dumps(value, indent=1) + "\n").encode()
 
 
 def _mask_png(mask: np.ndarray) -> bytes:
@@ -124,7 +120,7 @@ def write_image(folder: Path, index: int, composite: Composite, seed: list[int],
             "gt_info": [bop.gt_info_entry(a, composite.depth_m) for a in annotations],
             "camera": bop.camera_entry(composite.intrinsics),
         }
-    write_bytes_atomic(record_path(folder, index), _json_bytes(record))
+    write_bytes_atomic(record_path(folder, index), json_bytes(record))
     return record
 
 
@@ -147,7 +143,7 @@ def finish_dataset(
         list(spec.categories),
         description,
     )
-    write_bytes_atomic(folder / "coco.json", _json_bytes(coco))
+    write_bytes_atomic(folder / "coco.json", json_bytes(coco))
     if "yolo" in spec.formats:
         write_bytes_atomic(folder / "data.yaml", yolo_data_yaml(list(spec.categories)).encode())
     if "bop" in spec.formats:
@@ -156,7 +152,7 @@ def finish_dataset(
         for obj_id, name in enumerate(spec.assets, start=1):
             write_bytes_atomic(models / f"obj_{obj_id:06d}.ply", bop.model_ply(by_name[name]))
         info = {str(i): bop.model_info(by_name[name]) for i, name in enumerate(spec.assets, start=1)}
-        write_bytes_atomic(models / "models_info.json", _json_bytes(info))
+        write_bytes_atomic(models / "models_info.json", json_bytes(info))
         for number, scene_id in enumerate(spec.scenes):
             mine = [r for r in records if r["scene_id"] == scene_id]
             if not mine:
