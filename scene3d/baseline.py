@@ -33,6 +33,7 @@ from scene3d.camera import Intrinsics
 from scene3d.compose import BLENDERS, Layer
 from scene3d.errors import InputError
 from scene3d.objects import ObjectAsset
+from scene3d.pipeline import Composite
 from scene3d.render import Lighting, Renderer
 from scene3d.scene import Scene
 
@@ -239,20 +240,6 @@ def _paste_one(
     return None
 
 
-@dataclass(frozen=True, eq=False)
-class PasteComposite:
-    """A 2D composite and its annotations (the fields scene3d.pipeline.Composite has)."""
-
-    scene_id: str
-    intrinsics: Intrinsics
-    rgb: np.ndarray
-    instances: np.ndarray
-    depth_m: np.ndarray
-    placements: tuple[Paste, ...]
-    annotations: tuple[Annotation, ...]
-    shortfall_reason: str | None
-
-
 def _layer(scene: Scene, paste: Paste) -> Layer:
     height, width = scene.depth_m.shape
     rgb = np.zeros((height, width, 3), np.float32)
@@ -274,7 +261,7 @@ def paste_composite(
     variant: Variant,
     rng: np.random.Generator,
     params: PasteParams = PasteParams(),
-) -> PasteComposite:
+) -> Composite:
     """Paste ``views`` in order into the scene as ``variant`` does (see the module docstring)."""
     candidates = support_pixels(surface_masks, surface_kinds)
     pastes: list[Paste] = []
@@ -320,6 +307,6 @@ def paste_composite(
                 translation_m=translation,
             )
         )
-    return PasteComposite(
+    return Composite(
         scene.scene_id, scene.intrinsics, rgb, instances, depth, tuple(pastes), tuple(annotations), reason
     )

@@ -35,7 +35,6 @@ import numpy as np
 from scene3d import __version__
 from scene3d.annotate import tight_box
 from scene3d.baseline import (
-    PasteComposite,
     PasteParams,
     Variant,
     base_point_m,
@@ -69,9 +68,7 @@ class MethodMetrics:
     seconds_per_image: float
 
 
-def _hidden_behind_scene(
-    scene: Scene, composite: Composite | PasteComposite, params: OcclusionParams
-) -> np.ndarray:
+def _hidden_behind_scene(scene: Scene, composite: Composite, params: OcclusionParams) -> np.ndarray:
     """Boolean (H, W): visible object pixels whose depth is behind the scene surface there."""
     tolerance = params.tolerance_m(scene.depth_m)
     return (composite.instances > 0) & (scene.depth_m > 0) & (scene.depth_m + tolerance < composite.depth_m)
@@ -124,7 +121,7 @@ def _count(
     tally: _Tally,
     scene: Scene,
     geometry: SceneGeometry,
-    composite: Composite | PasteComposite,
+    composite: Composite,
     bases: list[tuple[np.ndarray, float, bool]],
     seconds: float,
 ) -> None:

@@ -129,7 +129,8 @@ class Composite:
         rgb: composite colour, uint8 (H, W, 3).
         instances: exclusive instance map, int32 (H, W); 0 = background, k + 1 = placement k.
         depth_m: scene depth with the visible objects in it, float32 (H, W), 0 = no reading.
-        placements: every placed object.
+        placements: every placed object: Placements, or for the 2D baseline
+            (scene3d.baseline) its Pastes.
         annotations: objects with at least one visible pixel.
         shortfall_reason: why fewer objects than asked were placed, else None.
     """
@@ -139,7 +140,7 @@ class Composite:
     rgb: np.ndarray
     instances: np.ndarray
     depth_m: np.ndarray
-    placements: tuple[Placement, ...]
+    placements: tuple
     annotations: tuple[Annotation, ...]
     shortfall_reason: str | None
 
