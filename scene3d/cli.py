@@ -112,6 +112,12 @@ def _add_composite_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--no-previews", action="store_false", dest="previews", default=None, help="write no preview pictures"
     )
+    parser.add_argument(
+        "--method",
+        "--variant",
+        dest="method",
+        help="3d (default: the compositor) or a 2D baseline variant such as SP-BL-SS (see `compare`)",
+    )
     parser.add_argument("--seed", type=int, help="random seed; image i uses the seed (SEED, i) (default 0)")
     parser.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
 
@@ -128,6 +134,7 @@ _COMPOSITE_KEYS = (
     "shadow_strength",
     "sensor_effects",
     "previews",
+    "method",
     "seed",
 )
 

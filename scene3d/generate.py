@@ -30,12 +30,13 @@ from tqdm import tqdm
 
 from scene3d import __version__
 from scene3d.appearance import SensorParams, ShadowParams
+from scene3d.baseline import ObjectView, PasteParams, object_view, parse_variant, paste_composite
 from scene3d.compose import BLENDERS, HolePolicy, OcclusionParams
 from scene3d.errors import InputError
 from scene3d.io import catalog
 from scene3d.io.files import json_bytes, write_bytes_atomic
 from scene3d.objects import ObjectAsset
-from scene3d.pipeline import CompositeParams, SceneGeometry, analyse_scene, make_composite
+from scene3d.pipeline import Composite, CompositeParams, SceneGeometry, analyse_scene, make_composite
 from scene3d.placement import POSITIONS, PlacementParams, PlacementSpace, placement_space
 from scene3d.render import PyrenderRenderer, Renderer
 from scene3d.scene import Scene
@@ -64,6 +65,8 @@ class JobConfig:
         shadow_strength: darkness of contact shadows, 0 (off) to 1.
         sensor_effects: match the background's blur and noise.
         previews: write preview pictures with boxes.
+        method: "3d" (the compositor) or a 2D baseline variant such as "SP-BL-SS" (see
+            scene3d.baseline; blend, positions and the 3D appearance settings do not apply).
     """
 
     scenes: tuple[str, ...]
@@ -82,6 +85,7 @@ class JobConfig:
     shadow_strength: float = 0.45
     sensor_effects: bool = True
     previews: bool = True
+    method: str = "3d"
 
     def __post_init__(self) -> None:
         for name in ("scenes", "assets", "formats"):
@@ -111,6 +115,11 @@ class JobConfig:
         for key in ("upright", "colour_match", "min_visib_fract", "shadow_strength"):
             if not 0.0 <= getattr(self, key) <= 1.0:
                 fail(key, f"must be between 0 and 1, got {getattr(self, key)}")
+        if self.method != "3d":
+            try:
+                parse_variant(self.method)
+            except InputError as error:
+                fail("method", f"{error.reason}, or 3d")
         if self.max_overlap is not None and not 0.0 <= self.max_overlap <= 1.0:
             fail("max_overlap", f"must be between 0 and 1, got {self.max_overlap}")
 
@@ -219,6 +228,7 @@ class _Worker:
         self.assets: list[ObjectAsset] = catalog.load_objects(list(config.assets), data)
         self.renderer: Renderer | None = None
         self.scenes: dict[str, _PreparedScene | _UnusableScene] = {}
+        self.views: dict[str, ObjectView] = {}
 
     def prepare(self, ref: str) -> _PreparedScene | _UnusableScene:
         """The analysed scene, or why it has nowhere to place objects."""
@@ -243,18 +253,39 @@ class _Worker:
         if self.renderer is None:
             self.renderer = PyrenderRenderer()
         seed = [self.config.seed, index]
-        composite = make_composite(
-            prepared.scene,
-            prepared.geometry,
-            self.assets,
-            self.config.objects_per_image,
-            np.random.default_rng(seed),
-            self.renderer,
-            BLENDERS[self.config.blend](),
-            self.params,
-            prepared.space,
-        )
+        rng = np.random.default_rng(seed)
+        if self.config.method == "3d":
+            composite = make_composite(
+                prepared.scene,
+                prepared.geometry,
+                self.assets,
+                self.config.objects_per_image,
+                rng,
+                self.renderer,
+                BLENDERS[self.config.blend](),
+                self.params,
+                prepared.space,
+            )
+        else:
+            composite = self.paste(prepared, rng)
         return write_image(self.out, index, composite, seed, self.spec(scene_ids))
+
+    def paste(self, prepared: _PreparedScene, rng: np.random.Generator) -> Composite:
+        """A 2D baseline composite: objects drawn uniformly, pasted as the config's variant."""
+        for asset in self.assets:
+            if asset.name not in self.views:
+                self.views[asset.name] = object_view(asset, self.renderer)
+        draws = rng.integers(len(self.assets), size=self.config.objects_per_image)
+        targets = prepared.geometry.targets
+        return paste_composite(
+            prepared.scene,
+            [s.mask for s in targets],
+            [s.kind for s in targets],
+            [self.views[self.assets[int(d)].name] for d in draws],
+            parse_variant(self.config.method),
+            rng,
+            PasteParams(max_overlap=0.4 if self.config.max_overlap is None else self.config.max_overlap),
+        )
 
     def close(self) -> None:
         if self.renderer is not None:

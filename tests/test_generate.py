@@ -168,3 +168,20 @@ def test_sigkill_then_resume_gives_the_uninterrupted_bytes(
     finished = subprocess.run(command(out, "--resume"), capture_output=True, text=True, timeout=300)
     assert finished.returncode == 0, finished.stderr
     assert_same_tree(one_worker, out)
+
+
+def test_a_2d_baseline_dataset_is_generated_the_same_way(tmp_path: Path) -> None:
+    from pycocotools.coco import COCO
+
+    job = JobConfig(scenes=("demo_kitchen_0001",), assets=("soda_can", "bottle"), images=3, method="SP-BL-SS")
+    summary = generate(job, tmp_path / "a")
+    generate(job, tmp_path / "b", workers=2)
+    assert_same_tree(tmp_path / "a", tmp_path / "b")
+    assert summary["images"] == 3 and summary["objects_placed"] == 12
+    coco = COCO(str(tmp_path / "a" / "coco.json"))
+    assert len(coco.getAnnIds()) == summary["instances"] > 0
+    for annotation in coco.loadAnns(coco.getAnnIds()):
+        # the paper's boxes: the pasted mask's, which holds any part a later object covers
+        x, y, w, h = annotation["bbox"]
+        ax, ay, aw, ah = annotation["amodal_bbox"]
+        assert (x, y, w, h) == (ax, ay, aw, ah)
