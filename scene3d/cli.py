@@ -16,6 +16,7 @@ from scene3d.baseline import PAPER_VARIANTS, Variant, parse_variant
 from scene3d.compare import compare
 from scene3d.compose import BLENDERS, HolePolicy
 from scene3d.errors import InputError
+from scene3d.experiment import TrainParams, run_evaluation, run_training
 from scene3d.generate import JobConfig, generate, make_config, read_config
 from scene3d.io import catalog, nyu_labeled
 from scene3d.io.fetch import NYU_LABELED_URL, download
@@ -211,6 +212,29 @@ def _add_generate(commands) -> None:
     _add_composite_options(generate)
 
 
+def _add_train(commands) -> None:
+    defaults = TrainParams()
+    train = commands.add_parser(
+        "train", help="train the default detector (CenterNet, plain torch) on COCO folders"
+    )
+    train.add_argument(
+        "--train", required=True, help="comma-separated COCO dataset folders (their union is used)"
+    )
+    train.add_argument("--out", type=Path, required=True, help="run folder: model.pt and training.json")
+    train.add_argument(
+        "--iterations", type=_positive_int, default=defaults.iterations, help="batches to train on"
+    )
+    train.add_argument("--batch", type=_positive_int, default=defaults.batch, help="images per batch")
+    train.add_argument("--lr", type=float, default=defaults.lr, help="AdamW learning rate (cosine decay)")
+    train.add_argument("--seed", type=int, default=defaults.seed, help="seed of all training randomness")
+    train.add_argument("--overwrite", action="store_true", help="replace an existing run folder")
+    evaluate = commands.add_parser("evaluate", help="COCO mAP of a trained detector on a COCO folder")
+    evaluate.add_argument("--model", type=Path, required=True, help="a model.pt written by `scene3d train`")
+    evaluate.add_argument("--test", type=Path, required=True, help="COCO dataset folder to evaluate on")
+    evaluate.add_argument("--out", type=Path, help="folder for detections.json and metrics.json")
+    evaluate.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
+
+
 def _add_planes(commands) -> None:
     planes = commands.add_parser(
         "planes", help="find gravity and support surfaces; write a JSON summary and a picture"
@@ -297,6 +321,7 @@ def _parser() -> argparse.ArgumentParser:
     _add_place(commands)
     _add_generate(commands)
     _add_compare(commands)
+    _add_train(commands)
     _add_planes(commands)
     _add_scenes(commands)
     _add_objects(commands)
@@ -388,6 +413,29 @@ def _generate(args: argparse.Namespace) -> int:
     config = make_config(_config_values(args, base), str(args.config or "command line"))
     summary = generate(config, args.out, args.workers, args.resume, args.overwrite, args.data_dir)
     _report(summary, args.out)
+    return 0
+
+
+def _train(args: argparse.Namespace) -> int:
+    folders = [Path(f) for f in _split(args.train)]
+    params = TrainParams(iterations=args.iterations, batch=args.batch, lr=args.lr, seed=args.seed)
+    with staged_dir(args.out, args.overwrite) as staging:
+        log = run_training(folders, staging, params, progress=sys.stderr.isatty())
+    print(
+        f"trained on {log['images']} images ({', '.join(log['categories'])}) in {log['seconds']} s: loss "
+        f"{log['loss_first_10']:.3f} -> {log['loss_last_10']:.3f}; wrote {args.out / 'model.pt'}"
+    )
+    return 0
+
+
+def _evaluate(args: argparse.Namespace) -> int:
+    if args.out is None:
+        evaluation = run_evaluation(args.model, args.test)
+    else:
+        with staged_dir(args.out, args.overwrite) as staging:
+            evaluation = run_evaluation(args.model, args.test, staging)
+    per = ", ".join(f"{name} {ap:.3f}" for name, ap in evaluation.per_category_ap50.items())
+    print(f"{args.test}: mAP@0.5 {evaluation.ap50:.3f}, mAP@[.5:.95] {evaluation.ap:.3f} (AP@0.5: {per})")
     return 0
 
 
@@ -529,6 +577,8 @@ def main(argv: list[str] | None = None) -> int:
         "place": _place,
         "generate": _generate,
         "compare": _compare,
+        "train": _train,
+        "evaluate": _evaluate,
         "planes": _planes,
         "scenes": _scenes,
         "import": _import,
