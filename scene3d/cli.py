@@ -28,6 +28,7 @@ from scene3d.io.sunrgbd import read_sunrgbd_frame
 from scene3d.io.tum import TUM_INTRINSICS, read_tum_pair, read_tum_sequence
 from scene3d.pipeline import analyse_scene
 from scene3d.placement import POSITIONS
+from scene3d.protocols import read_experiment, run_experiment, table_markdown
 from scene3d.render import PyrenderRenderer
 from scene3d.scene import Scene
 from scene3d.writers.dataset import FORMATS
@@ -233,6 +234,15 @@ def _add_train(commands) -> None:
     evaluate.add_argument("--test", type=Path, required=True, help="COCO dataset folder to evaluate on")
     evaluate.add_argument("--out", type=Path, help="folder for detections.json and metrics.json")
     evaluate.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
+    experiment = commands.add_parser(
+        "experiment",
+        help="the paper's protocols (synthetic -> test, + X% real, synthetic -> synthetic) and table",
+    )
+    experiment.add_argument("--config", type=Path, required=True, help="experiment YAML (see README)")
+    experiment.add_argument(
+        "--out", type=Path, required=True, help="folder for the models, results.json, table.md"
+    )
+    experiment.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
 
 
 def _add_planes(commands) -> None:
@@ -439,6 +449,15 @@ def _evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _experiment(args: argparse.Namespace) -> int:
+    experiment = read_experiment(args.config)
+    with staged_dir(args.out, args.overwrite) as staging:
+        rows = run_experiment(experiment, staging, progress=sys.stderr.isatty())
+    print(table_markdown(rows), end="")
+    print(f"wrote {args.out / 'table.md'} and {args.out / 'results.json'}")
+    return 0
+
+
 def _planes(args: argparse.Namespace) -> int:
     check_output_dir(args.out, args.overwrite)
     scene = catalog.load_scene(args.scene, args.data_dir)
@@ -579,6 +598,7 @@ def main(argv: list[str] | None = None) -> int:
         "compare": _compare,
         "train": _train,
         "evaluate": _evaluate,
+        "experiment": _experiment,
         "planes": _planes,
         "scenes": _scenes,
         "import": _import,

@@ -231,26 +231,37 @@ def evaluate(coco: COCO, detections: list[dict], categories: tuple[str, ...]) ->
     return Evaluation(float(evaluator.stats[1]), float(evaluator.stats[0]), per50, per)
 
 
-def run_training(
-    train_folders: list[Path], out: Path, params: TrainParams, progress: bool | None = None
-) -> dict:
-    """Train on the union of COCO folders; write ``out/model.pt`` and ``out/training.json``."""
-    categories = dataset_categories(train_folders)
-    sets = [read_detection_set(folder, categories) for folder in train_folders]
-    data = DetectionSet(
+def concatenate(sets: list[DetectionSet]) -> DetectionSet:
+    """One DetectionSet of several with the same categories."""
+    return DetectionSet(
         np.concatenate([s.images for s in sets]),
         [b for s in sets for b in s.boxes],
         [lab for s in sets for lab in s.labels],
-        categories,
+        sets[0].categories,
     )
+
+
+def subset(data: DetectionSet, percent: float, seed: int) -> DetectionSet:
+    """``percent``% of the images (at least one), drawn without replacement with ``seed``."""
+    count = max(1, int(np.ceil(len(data.images) * percent / 100.0)))
+    picks = np.sort(np.random.default_rng(seed).permutation(len(data.images))[:count])
+    return DetectionSet(
+        data.images[picks], [data.boxes[i] for i in picks], [data.labels[i] for i in picks], data.categories
+    )
+
+
+def train_and_save(
+    data: DetectionSet, out: Path, params: TrainParams, sources: list[str], progress: bool
+) -> dict:
+    """Train on ``data``; write ``out/model.pt`` and ``out/training.json``; return the log."""
     start = time.perf_counter()
-    model, losses = train(data, params, progress=bool(progress))
+    model, losses = train(data, params, progress=progress)
     seconds = time.perf_counter() - start
-    save_model(model, categories, params, out / "model.pt")
+    save_model(model, data.categories, params, out / "model.pt")
     log = {
-        "train": [str(f) for f in train_folders],
+        "train": sources,
         "images": len(data.images),
-        "categories": list(categories),
+        "categories": list(data.categories),
         "params": asdict(params),
         "loss_first_10": float(np.mean(losses[:10])),
         "loss_last_10": float(np.mean(losses[-10:])),
@@ -259,6 +270,15 @@ def run_training(
     }
     write_bytes_atomic(out / "training.json", json_bytes(log))
     return log
+
+
+def run_training(
+    train_folders: list[Path], out: Path, params: TrainParams, progress: bool | None = None
+) -> dict:
+    """Train on the union of COCO folders; write ``out/model.pt`` and ``out/training.json``."""
+    categories = dataset_categories(train_folders)
+    data = concatenate([read_detection_set(folder, categories) for folder in train_folders])
+    return train_and_save(data, out, params, [str(f) for f in train_folders], bool(progress))
 
 
 def run_evaluation(model_path: Path, test_folder: Path, out: Path | None = None) -> Evaluation:

@@ -158,3 +158,36 @@ def test_bad_inputs_get_one_line(capsys, tmp_path: Path) -> None:
     (tmp_path / "coco.json").write_text("{}")
     code, _, err = run_cli(capsys, "evaluate", "--model", str(tmp_path / "model.pt"), "--test", str(tmp_path))
     assert code == 2 and err.count("\n") == 1 and "is not a scene3d detector checkpoint" in err
+
+
+def test_the_papers_protocols_make_their_table(datasets: tuple[Path, Path], tmp_path: Path, capsys) -> None:
+    train, test = datasets
+    config = tmp_path / "experiment.yaml"
+    config.write_text(
+        f"train_sets: {{3D: {train}}}\ntest: {test}\nreal_train: {test}\nreal_percents: [50]\n"
+        f"synthetic_tests: {{3D: {train}}}\niterations: 3\nbatch: 2\n"
+    )
+    code, printed, _ = run_cli(capsys, "experiment", "--config", str(config), "--out", str(tmp_path / "out"))
+    assert code == 0
+    results = json.loads((tmp_path / "out" / "results.json").read_text())
+    assert [(r["training"], r["test"], r["images"]) for r in results] == [
+        ("3D", "test", 12),
+        ("3D", "3D synthetic test", 12),
+        ("real 50%", "test", 2),
+        ("3D + real 50%", "test", 14),
+    ]
+    table = (tmp_path / "out" / "table.md").read_text()
+    assert (
+        table.splitlines()[0] == "| training set | test set | images | can | mug | mAP@0.5 | mAP@[.5:.95] |"
+    )
+    assert len(table.splitlines()) == 6 and table in printed
+    for row in results:
+        assert 0.0 <= row["evaluation"]["ap"] <= row["evaluation"]["ap50"] <= 1.0
+
+
+def test_an_experiment_with_unknown_keys_is_one_line(tmp_path: Path, capsys) -> None:
+    config = tmp_path / "experiment.yaml"
+    config.write_text("train_sets: {3D: a}\ntest: b\niterationz: 3\n")
+    code, _, err = run_cli(capsys, "experiment", "--config", str(config), "--out", str(tmp_path / "out"))
+    assert code == 2 and err.count("\n") == 1 and "unknown key(s) iterationz" in err
+    assert not (tmp_path / "out").exists()
