@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from scene3d import __version__
+from scene3d.backends import MODELS
 from scene3d.baseline import PAPER_VARIANTS, Variant, parse_variant
 from scene3d.compare import compare
 from scene3d.compose import BLENDERS, HolePolicy
@@ -228,6 +229,16 @@ def _add_train(commands) -> None:
     train.add_argument("--batch", type=_positive_int, default=defaults.batch, help="images per batch")
     train.add_argument("--lr", type=float, default=defaults.lr, help="AdamW learning rate (cosine decay)")
     train.add_argument("--seed", type=int, default=defaults.seed, help="seed of all training randomness")
+    train.add_argument(
+        "--model",
+        choices=MODELS,
+        default=defaults.model,
+        help="centernet (default, plain torch) or a torchvision detector (needs the train extra)",
+    )
+    train.add_argument(
+        "--init-weights",
+        help="a torch weights file a torchvision detector starts from, where names and shapes fit",
+    )
     train.add_argument("--overwrite", action="store_true", help="replace an existing run folder")
     evaluate = commands.add_parser("evaluate", help="COCO mAP of a trained detector on a COCO folder")
     evaluate.add_argument("--model", type=Path, required=True, help="a model.pt written by `scene3d train`")
@@ -428,7 +439,14 @@ def _generate(args: argparse.Namespace) -> int:
 
 def _train(args: argparse.Namespace) -> int:
     folders = [Path(f) for f in _split(args.train)]
-    params = TrainParams(iterations=args.iterations, batch=args.batch, lr=args.lr, seed=args.seed)
+    params = TrainParams(
+        iterations=args.iterations,
+        batch=args.batch,
+        lr=args.lr,
+        seed=args.seed,
+        model=args.model,
+        init_weights=args.init_weights,
+    )
     with staged_dir(args.out, args.overwrite) as staging:
         log = run_training(folders, staging, params, progress=sys.stderr.isatty())
     print(

@@ -21,9 +21,11 @@ import numpy as np
 import torch
 from pycocotools.coco import COCO
 from pycocotools.cocoeval import COCOeval
+from torch import nn
 from tqdm import tqdm
 
-from scene3d.detector import CenterNet, decode, detection_loss, make_targets
+from scene3d.backends import Backend, backend
+from scene3d.detector import make_targets
 from scene3d.errors import InputError
 from scene3d.io.files import json_bytes, write_bytes_atomic
 from scene3d.io.images import read_rgb
@@ -91,39 +93,50 @@ def dataset_categories(folders: list[Path]) -> tuple[str, ...]:
 @dataclass(frozen=True)
 class TrainParams:
     """Training budget and optimiser: ``iterations`` batches of ``batch`` images, AdamW at ``lr``
-    with a cosine decay, horizontal flips with probability 0.5, ``seed`` for all randomness."""
+    with a cosine decay, horizontal flips with probability 0.5, ``seed`` for all randomness.
+    ``model`` is a scene3d.backends name (``width`` is CenterNet's; ``init_weights`` a weights
+    file a torchvision detector starts from)."""
 
     iterations: int = 2000
     batch: int = 8
     lr: float = 2e-3
     seed: int = 0
     width: int = 32
+    model: str = "centernet"
+    init_weights: str | None = None
+
+    def backend(self) -> Backend:
+        return backend(self.model, self.width, self.init_weights)
 
 
-def _batch(data: DetectionSet, picks: np.ndarray, flips: np.ndarray) -> dict[str, torch.Tensor]:
-    images, fields = [], {"heatmap": [], "indices": [], "size": [], "offset": [], "valid": []}
+def _batch(data: DetectionSet, picks: np.ndarray, flips: np.ndarray) -> dict:
+    """Images (N, 3, H, W) in [0, 1], their boxes and labels, and CenterNet's targets."""
+    images, boxes_list, fields = [], [], {"heatmap": [], "indices": [], "size": [], "offset": [], "valid": []}
     for pick, flip in zip(picks, flips, strict=True):
         image, boxes = data.images[pick], data.boxes[pick].copy()
         if flip:
             image = image[:, ::-1]
             boxes[:, 0] = INPUT_HW[1] - boxes[:, 0] - boxes[:, 2]
         images.append(image)
+        boxes_list.append(boxes)
         targets = make_targets(boxes, data.labels[pick], len(data.categories), INPUT_HW)
         for key in fields:
             fields[key].append(getattr(targets, key))
-    batch = {key: torch.from_numpy(np.stack(values)) for key, values in fields.items()}
+    batch: dict = {key: torch.from_numpy(np.stack(values)) for key, values in fields.items()}
+    batch["boxes"], batch["labels"] = boxes_list, [data.labels[p] for p in picks]
     batch["images"] = (
         torch.from_numpy(np.ascontiguousarray(np.stack(images))).permute(0, 3, 1, 2).float() / 255.0
     )
     return batch
 
 
-def train(data: DetectionSet, params: TrainParams, progress: bool = False) -> tuple[CenterNet, list[float]]:
-    """Train a CenterNet on ``data``; return it and the loss of every iteration."""
+def train(data: DetectionSet, params: TrainParams, progress: bool = False) -> tuple[nn.Module, list[float]]:
+    """Train the params' detector on ``data``; return it and the loss of every iteration."""
     torch.manual_seed(params.seed)
     rng = np.random.default_rng(params.seed)
     torch.set_flush_denormal(True)  # denormals slowed training down over time on this CPU
-    model = CenterNet(len(data.categories), params.width)
+    detector = params.backend()
+    model = detector.build(len(data.categories))
     optimiser = torch.optim.AdamW(model.parameters(), lr=params.lr, weight_decay=1e-4)
     schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimiser, params.iterations)
     losses = []
@@ -132,7 +145,7 @@ def train(data: DetectionSet, params: TrainParams, progress: bool = False) -> tu
         batch = _batch(
             data, rng.integers(len(data.images), size=params.batch), rng.random(params.batch) < 0.5
         )
-        loss = detection_loss(model(batch["images"]), batch)
+        loss = detector.loss(model, batch)
         optimiser.zero_grad()
         loss.backward()
         optimiser.step()
@@ -141,7 +154,7 @@ def train(data: DetectionSet, params: TrainParams, progress: bool = False) -> tu
     return model, losses
 
 
-def save_model(model: CenterNet, categories: tuple[str, ...], params: TrainParams, path: Path) -> None:
+def save_model(model: nn.Module, categories: tuple[str, ...], params: TrainParams, path: Path) -> None:
     """A checkpoint: weights, categories and training parameters."""
     buffer = io.BytesIO()
     torch.save(
@@ -150,19 +163,31 @@ def save_model(model: CenterNet, categories: tuple[str, ...], params: TrainParam
     write_bytes_atomic(Path(path), buffer.getvalue())
 
 
-def load_model(path: Path) -> tuple[CenterNet, tuple[str, ...]]:
+@dataclass(frozen=True, eq=False)
+class TrainedModel:
+    """A detector ready to detect: the network, its backend and the category names it knows."""
+
+    network: nn.Module
+    backend: Backend
+    categories: tuple[str, ...]
+
+
+def load_model(path: Path) -> TrainedModel:
     """A checkpoint written by save_model; InputError if it is not one."""
     try:
         saved = torch.load(Path(path), map_location="cpu", weights_only=True)
-        model = CenterNet(len(saved["categories"]), saved["params"]["width"])
+        params = TrainParams(**{**saved["params"], "init_weights": None})
+        detector = params.backend()
+        model = detector.build(len(saved["categories"]))
         model.load_state_dict(saved["state"])
     except (OSError, RuntimeError, KeyError, TypeError, EOFError, pickle.UnpicklingError) as error:
         raise InputError(path, f"is not a scene3d detector checkpoint ({type(error).__name__})") from None
-    return model.eval(), tuple(saved["categories"])
+    return TrainedModel(model.eval(), detector, tuple(saved["categories"]))
 
 
-def predict(model: CenterNet, folder: Path, categories: tuple[str, ...], batch: int = 8) -> list[dict]:
+def predict(model: TrainedModel, folder: Path, batch: int = 8) -> list[dict]:
     """COCO-format detections (image_id, category_id of the folder's coco.json, bbox, score)."""
+    categories = model.categories
     coco = load_coco(folder)
     by_name = {c["name"]: c["id"] for c in coco.loadCats(coco.getCatIds())}
     detections = []
@@ -176,7 +201,7 @@ def predict(model: CenterNet, folder: Path, categories: tuple[str, ...], batch: 
             )
             tensor = torch.from_numpy(resized).permute(0, 3, 1, 2).float() / 255.0
             for info, rgb, (boxes, scores, labels) in zip(
-                chunk, originals, decode(model(tensor)), strict=True
+                chunk, originals, model.backend.detect(model.network, tensor), strict=True
             ):
                 scale = np.array([rgb.shape[1] / INPUT_HW[1], rgb.shape[0] / INPUT_HW[0]] * 2)
                 for box, score, label in zip(boxes * scale, scores, labels, strict=True):
@@ -283,9 +308,9 @@ def run_training(
 
 def run_evaluation(model_path: Path, test_folder: Path, out: Path | None = None) -> Evaluation:
     """Evaluate a checkpoint on a COCO folder; write the detections and metrics to ``out`` if given."""
-    model, categories = load_model(model_path)
-    detections = predict(model, test_folder, categories)
-    evaluation = evaluate(load_coco(test_folder), detections, categories)
+    model = load_model(model_path)
+    detections = predict(model, test_folder)
+    evaluation = evaluate(load_coco(test_folder), detections, model.categories)
     if out is not None:
         write_bytes_atomic(out / "detections.json", json_bytes(detections))
         write_bytes_atomic(out / "metrics.json", json_bytes(asdict(evaluation)))

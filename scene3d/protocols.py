@@ -130,10 +130,10 @@ def _run(
 ) -> list[Row]:
     folder = out / name.replace("/", "_").replace(" ", "_")
     train_and_save(data, folder, params, [name], progress)
-    model, categories = load_model(folder / "model.pt")
+    model = load_model(folder / "model.pt")
     rows = []
     for test_name, test_folder in tests:
-        evaluation = evaluate(load_coco(test_folder), predict(model, test_folder, categories), categories)
+        evaluation = evaluate(load_coco(test_folder), predict(model, test_folder), model.categories)
         rows.append(Row(name, test_name, len(data.images), evaluation))
     return rows
 

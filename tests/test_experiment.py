@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import importlib.util
 import io
 import json
 from pathlib import Path
@@ -136,8 +137,8 @@ def test_train_then_evaluate_smoke(datasets: tuple[Path, Path], tmp_path: Path, 
     assert set(evaluation.per_category_ap50) == {"can", "mug"}
     assert json.loads((tmp_path / "metrics.json").read_text())["ap50"] == evaluation.ap50
     # the checkpoint holds the model: its detections are those written
-    model, categories = load_model(tmp_path / "run" / "model.pt")
-    assert predict(model, test, categories) == json.loads((tmp_path / "detections.json").read_text())
+    model = load_model(tmp_path / "run" / "model.pt")
+    assert predict(model, test) == json.loads((tmp_path / "detections.json").read_text())
     code, out, _ = run_cli(
         capsys, "evaluate", "--model", str(tmp_path / "run" / "model.pt"), "--test", str(test)
     )
@@ -191,3 +192,21 @@ def test_an_experiment_with_unknown_keys_is_one_line(tmp_path: Path, capsys) -> 
     code, _, err = run_cli(capsys, "experiment", "--config", str(config), "--out", str(tmp_path / "out"))
     assert code == 2 and err.count("\n") == 1 and "unknown key(s) iterationz" in err
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("model", ["fasterrcnn_mobilenet_v3_large_320_fpn", "ssdlite320_mobilenet_v3_large"])
+def test_torchvision_detectors_train_and_evaluate(
+    datasets: tuple[Path, Path], tmp_path: Path, model: str
+) -> None:
+    if importlib.util.find_spec("torchvision") is None:
+        pytest.skip("torchvision is not installed (the train extra)")
+    train, test = datasets
+    params = TrainParams(iterations=2, batch=2, seed=1, model=model, lr=1e-3)
+    log = run_training([train], tmp_path / "run", params)
+    assert log["params"]["model"] == model and len(log["losses"]) == 2 and all(np.isfinite(log["losses"]))
+    evaluation = run_evaluation(tmp_path / "run" / "model.pt", test)
+    assert 0.0 <= evaluation.ap <= evaluation.ap50 <= 1.0
+    # a weights file starts a new model where names and shapes fit
+    start = TrainParams(iterations=1, batch=2, seed=1, model=model, init_weights=str(tmp_path / "weights.pt"))
+    torch.save(torch.load(tmp_path / "run" / "model.pt", weights_only=True)["state"], tmp_path / "weights.pt")
+    assert len(run_training([train], tmp_path / "again", start)["losses"]) == 1
