@@ -25,7 +25,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import yaml
 from tqdm import tqdm
 
 from scene3d import __version__
@@ -34,7 +33,7 @@ from scene3d.baseline import ObjectView, PasteParams, object_view, parse_variant
 from scene3d.compose import BLENDERS, HolePolicy, OcclusionParams
 from scene3d.errors import InputError
 from scene3d.io import catalog
-from scene3d.io.files import json_bytes, write_bytes_atomic
+from scene3d.io.files import json_bytes, read_settings, write_bytes_atomic
 from scene3d.objects import ObjectAsset
 from scene3d.pipeline import Composite, CompositeParams, SceneGeometry, analyse_scene, make_composite
 from scene3d.placement import POSITIONS, PlacementParams, PlacementSpace, placement_space
@@ -145,20 +144,7 @@ _LIST_KEYS = ("scenes", "assets", "formats")
 
 def read_config(path: Path) -> dict:
     """The keys of a YAML job file, checked against JobConfig's fields (values not yet)."""
-    try:
-        values = yaml.safe_load(Path(path).read_text())
-    except FileNotFoundError:
-        raise InputError(path, "no such file") from None
-    except (yaml.YAMLError, UnicodeDecodeError) as error:
-        raise InputError(path, f"not valid YAML ({str(error).splitlines()[0]})") from None
-    if values is None:
-        return {}
-    if not isinstance(values, dict):
-        raise InputError(path, "must be a mapping of job settings")
-    fields = {f.name for f in dataclasses.fields(JobConfig)}
-    unknown = sorted(set(map(str, values)) - fields)
-    if unknown:
-        raise InputError(path, f"unknown key(s) {', '.join(unknown)} (known: {', '.join(sorted(fields))})")
+    values = read_settings(path, {f.name for f in dataclasses.fields(JobConfig)}, "job settings")
     for key in _LIST_KEYS:
         if isinstance(values.get(key), str):
             values[key] = [item.strip() for item in values[key].split(",") if item.strip()]

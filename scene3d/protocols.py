@@ -18,8 +18,6 @@ import dataclasses
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-import yaml
-
 from scene3d.errors import InputError
 from scene3d.experiment import (
     DetectionSet,
@@ -35,7 +33,7 @@ from scene3d.experiment import (
     subset,
     train_and_save,
 )
-from scene3d.io.files import json_bytes, write_bytes_atomic
+from scene3d.io.files import json_bytes, read_settings, write_bytes_atomic
 
 
 @dataclass(frozen=True)
@@ -64,18 +62,7 @@ class Experiment:
 
 def read_experiment(path: Path) -> Experiment:
     """An Experiment from YAML (keys as the fields; relative paths from the file's folder)."""
-    try:
-        values = yaml.safe_load(Path(path).read_text())
-    except FileNotFoundError:
-        raise InputError(path, "no such file") from None
-    except (yaml.YAMLError, UnicodeDecodeError) as error:
-        raise InputError(path, f"not valid YAML ({str(error).splitlines()[0]})") from None
-    if not isinstance(values, dict):
-        raise InputError(path, "must be a mapping of experiment settings")
-    known = {f.name for f in dataclasses.fields(Experiment)}
-    unknown = sorted(set(map(str, values)) - known)
-    if unknown:
-        raise InputError(path, f"unknown key(s) {', '.join(unknown)} (known: {', '.join(sorted(known))})")
+    values = read_settings(path, {f.name for f in dataclasses.fields(Experiment)}, "experiment settings")
     for key in ("train_sets", "test"):
         if key not in values:
             raise InputError(path, f"{key}: missing")

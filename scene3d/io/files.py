@@ -10,6 +10,8 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
+import yaml
+
 from scene3d.errors import InputError
 
 
@@ -30,6 +32,25 @@ def write_bytes_atomic(path: Path, data: bytes) -> None:
 def json_bytes(value: object) -> bytes:
     """``value`` as indented JSON text, newline-terminated, UTF-8 bytes (deterministic)."""
     return (json.dumps(value, indent=1) + "\n").encode()
+
+
+def read_settings(path: Path, known: set[str], what: str) -> dict:
+    """A YAML file's mapping of settings (empty file: {}), its keys all in ``known``; InputError
+    naming the file if it is missing, not YAML, not a mapping, or has unknown keys."""
+    try:
+        values = yaml.safe_load(Path(path).read_text())
+    except FileNotFoundError:
+        raise InputError(path, "no such file") from None
+    except (yaml.YAMLError, UnicodeDecodeError) as error:
+        raise InputError(path, f"not valid YAML ({str(error).splitlines()[0]})") from None
+    if values is None:
+        return {}
+    if not isinstance(values, dict):
+        raise InputError(path, f"must be a mapping of {what}")
+    unknown = sorted(set(map(str, values)) - known)
+    if unknown:
+        raise InputError(path, f"unknown key(s) {', '.join(unknown)} (known: {', '.join(sorted(known))})")
+    return values
 
 
 def check_output_dir(out: Path, overwrite: bool) -> None:
