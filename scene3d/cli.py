@@ -8,6 +8,7 @@ import os
 import sys
 from collections.abc import Iterable
 from pathlib import Path
+from typing import NoReturn
 
 import numpy as np
 
@@ -334,8 +335,15 @@ def _add_objects(commands) -> None:
         parser.add_argument("--overwrite", action="store_true")
 
 
+class _OneLineParser(argparse.ArgumentParser):
+    """Command-line mistakes get one line (and exit 2), as every other input problem does."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="scene3d", description=__doc__)
+    parser = _OneLineParser(prog="scene3d", description=__doc__)
     parser.add_argument("--version", action="version", version=f"scene3d {__version__}")
     parser.add_argument("--data-dir", type=Path, help="data folder for imported scenes and objects")
     commands = parser.add_subparsers(dest="command", required=True)
@@ -609,7 +617,10 @@ def _objects(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``scene3d`` command; returns the exit status."""
-    args = _parser().parse_args(argv)
+    try:
+        args = _parser().parse_args(argv)
+    except SystemExit as done:  # --help, --version, or a mistake already reported in one line
+        return int(done.code or 0)
     handlers = {
         "place": _place,
         "generate": _generate,

@@ -13,6 +13,7 @@ import io
 import json
 import pickle
 import time
+import warnings
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -175,7 +176,9 @@ class TrainedModel:
 def load_model(path: Path) -> TrainedModel:
     """A checkpoint written by save_model; InputError if it is not one."""
     try:
-        saved = torch.load(Path(path), map_location="cpu", weights_only=True)
+        with warnings.catch_warnings():  # torch warns about what it cannot read, then raises
+            warnings.simplefilter("ignore")
+            saved = torch.load(Path(path), map_location="cpu", weights_only=True)
         params = TrainParams(**{**saved["params"], "init_weights": None})
         detector = params.backend()
         model = detector.build(len(saved["categories"]))
