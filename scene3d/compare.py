@@ -168,8 +168,7 @@ def compare(
 ) -> list[MethodMetrics]:
     """Run the 3D compositor and each 2D variant; write each method's dataset under ``out``
     (``out/3D``, ``out/SP-BL-SS``, ...), ``out/comparison.json`` and ``out/report.html``."""
-    categories = tuple(sorted({a.category for a in assets}))
-    spec = DatasetSpec(categories, tuple(a.name for a in assets), (scene.scene_id,))
+    spec = DatasetSpec.for_assets(assets, (scene.scene_id,))
     space = placement_space(scene, geometry.targets, params.placement.clearance_m)
     views = {a.name: object_view(a, renderer) for a in assets}
     for asset in assets:

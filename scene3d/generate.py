@@ -230,7 +230,7 @@ class _Worker:
         return self.scenes[ref]
 
     def spec(self, scene_ids: tuple[str, ...]) -> DatasetSpec:
-        return dataset_spec(self.config, self.assets, scene_ids)
+        return DatasetSpec.for_assets(self.assets, scene_ids, self.config.formats, self.config.previews)
 
     def make_image(self, index: int, ref: str, scene_ids: tuple[str, ...]) -> dict:
         """Composite image ``index`` on scene ``ref`` and write it; return its record."""
@@ -277,17 +277,6 @@ class _Worker:
         if self.renderer is not None:
             self.renderer.close()
             self.renderer = None
-
-
-def dataset_spec(config: JobConfig, assets: list[ObjectAsset], scene_ids: tuple[str, ...]) -> DatasetSpec:
-    """The DatasetSpec of a job: categories and assets in the order first named, scene ids in order."""
-    return DatasetSpec(
-        categories=tuple(sorted({a.category for a in assets})),
-        assets=tuple(a.name for a in assets),
-        scenes=scene_ids,
-        formats=config.formats,
-        previews=config.previews,
-    )
 
 
 _WORKER: _Worker | None = None
@@ -435,7 +424,7 @@ def generate(
         engine.close(abort=True)
         raise
     engine.close()
-    spec = dataset_spec(config, assets, scene_ids)
+    spec = DatasetSpec.for_assets(assets, scene_ids, config.formats, config.previews)
     finish_dataset(out, done, spec, assets, f"scene3d {__version__}: {len(done)} composites")
     summary = _summary(done, spec, config, skipped)
     write_bytes_atomic(out / "summary.json", json_bytes(summary))

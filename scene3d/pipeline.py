@@ -164,7 +164,7 @@ class RenderedObject:
 
 def canvas_padding_px(intrinsics: Intrinsics, placement: Placement) -> int:
     """Padding (pixels per side) that holds an object's whole projection on the canvas."""
-    vertices = placement.asset.mesh.vertices @ placement.pose[:3, :3].T + placement.pose[:3, 3]
+    vertices = placement.vertices_m
     uv = intrinsics.project(vertices[vertices[:, 2] > 1e-3])
     overflow = max(
         0.0,
@@ -183,8 +183,9 @@ def render_object(
     pad = canvas_padding_px(intrinsics, placement)
     render = renderer.render(intrinsics.padded(pad), placement.asset, placement.pose, lighting)
     crop = (slice(pad, pad + intrinsics.height), slice(pad, pad + intrinsics.width))
-    whole = silhouette(render.mask, pad) if render.mask.any() else None
-    if whole is None:
+    if render.mask.any():
+        whole = silhouette(render.mask, pad)
+    else:
         whole = Silhouette(np.zeros((intrinsics.height, intrinsics.width), bool), 0, (0, 0, 0, 0))
     return RenderedObject(placement, Layer(render.rgb[crop], render.alpha[crop]), render.depth_m[crop], whole)
 
@@ -255,8 +256,7 @@ def _shadow_light(
     for rendered in objects:
         placement = rendered.placement
         surface = space.surfaces[placement.surface_index]
-        vertices = placement.asset.mesh.vertices @ placement.pose[:3, :3].T + placement.pose[:3, 3]
-        footprint = shapely.MultiPoint(surface.to_plane_uv(vertices)).convex_hull
+        footprint = shapely.MultiPoint(surface.to_plane_uv(placement.vertices_m)).convex_hull
         light *= contact_shadow(
             shape,
             space.pixel_indices[placement.surface_index],

@@ -16,7 +16,7 @@ import shapely
 from scipy.spatial import cKDTree
 from shapely.geometry import Polygon
 
-from scene3d.geometry import SupportSurface, depth_noise_sigma_m, scene_points
+from scene3d.geometry import SupportSurface, depth_noise_sigma_m
 from scene3d.objects import ObjectAsset, RestingPose
 from scene3d.scene import Scene
 
@@ -76,6 +76,11 @@ class Placement:
     footprint_radius_m: float
     height_m: float
 
+    @property
+    def vertices_m(self) -> np.ndarray:
+        """The asset's mesh vertices (N, 3) as placed: camera frame, metres."""
+        return self.asset.mesh.vertices @ self.pose[:3, :3].T + self.pose[:3, 3]
+
 
 def facing_yaw(surface: SupportSurface, base_uv_m: np.ndarray) -> float:
     """Yaw (radians) turning an object's -y side, a sprite's printed face, towards the camera."""
@@ -114,20 +119,6 @@ def _obstacles(points_m: np.ndarray, surface: SupportSurface, clearance_m: float
     return _Obstacles(cKDTree(surface.to_plane_uv(points_m[above])), heights[above])
 
 
-def _ray_crossings(scene: Scene, surface: SupportSurface) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """For every pixel with a reading: its camera-frame point (N, 3), the z-depth (N,) at which
-    its ray crosses the surface's plane (<= 0: never, or behind the camera), and the
-    crossing in plane coordinates (N, 2)."""
-    k = scene.intrinsics
-    rows, cols = np.nonzero(scene.valid_depth)
-    rays = np.stack([(cols - k.cx) / k.fx, (rows - k.cy) / k.fy, np.ones(len(rows))], axis=1)
-    with np.errstate(divide="ignore"):
-        crossing_z = -surface.offset_m / (rays @ surface.normal)
-    points = rays * scene.depth_m[rows, cols, None].astype(np.float64)
-    crossings = rays * np.where(crossing_z > 0, crossing_z, 0.0)[:, None]
-    return points, crossing_z, surface.to_plane_uv(crossings)
-
-
 def _tree(uv_m: np.ndarray) -> cKDTree | None:
     return cKDTree(uv_m) if len(uv_m) else None
 
@@ -142,19 +133,22 @@ class _PlaneEvidence:
 
 
 def _plane_evidence(
-    scene: Scene, surface: SupportSurface, hull: Polygon, clearance_m: float
+    rays: np.ndarray, points_m: np.ndarray, surface: SupportSurface, hull: Polygon, clearance_m: float
 ) -> _PlaneEvidence:
-    """Crossings of pixel rays with the plane within 0.5 m of ``hull``. "See-through" where the
-    scene is seen more than the noise tolerance beyond the plane: no support there. "Hidden"
-    where the pixel sees a point above the plane whose foot lies inside ``hull``: something
-    standing on the surface hides the surface behind it."""
-    points, crossing_z, crossing_uv = _ray_crossings(scene, surface)
+    """Crossings of the pixel rays (N, 3; z = 1) of the readings ``points_m`` (N, 3) with the
+    plane, within 0.5 m of ``hull``. "See-through" where the scene is seen more than the noise
+    tolerance beyond the plane: no support there. "Hidden" where the pixel sees a point above
+    the plane whose foot lies inside ``hull``: something standing on the surface hides the
+    surface behind it."""
+    with np.errstate(divide="ignore"):
+        crossing_z = -surface.offset_m / (rays @ surface.normal)  # <= 0: never, or behind the camera
+    crossing_uv = surface.to_plane_uv(rays * np.where(crossing_z > 0, crossing_z, 0.0)[:, None])
     near = (crossing_z > 0) & shapely.contains_xy(hull.buffer(0.5), crossing_uv[:, 0], crossing_uv[:, 1])
     tolerance = np.maximum(clearance_m, 3.0 * depth_noise_sigma_m(np.where(near, crossing_z, 0.0)))
-    beyond = near & (points[:, 2] > crossing_z + tolerance)
-    foot = surface.to_plane_uv(points)
-    standing = (surface.height_m(points) > clearance_m) & shapely.contains_xy(hull, foot[:, 0], foot[:, 1])
-    hidden = near & standing & (points[:, 2] < crossing_z)
+    beyond = near & (points_m[:, 2] > crossing_z + tolerance)
+    foot = surface.to_plane_uv(points_m)
+    standing = (surface.height_m(points_m) > clearance_m) & shapely.contains_xy(hull, foot[:, 0], foot[:, 1])
+    hidden = near & standing & (points_m[:, 2] < crossing_z)
     return _PlaneEvidence(_tree(crossing_uv[beyond]), _tree(crossing_uv[hidden]))
 
 
@@ -236,8 +230,8 @@ def placement_space(
     scene: Scene, surfaces: list[SupportSurface] | tuple[SupportSurface, ...], clearance_m: float = 0.02
 ) -> PlacementSpace:
     """The placement space of ``scene`` over ``surfaces``; ``clearance_m`` as in PlacementParams."""
-    points, usable = scene_points(scene)
-    points = points[usable]
+    rays = scene.intrinsics.pixel_rays()[scene.valid_depth]
+    points = rays * scene.depth_m[scene.valid_depth, None].astype(np.float64)
     pixel_indices, pixel_uv = [], []
     for surface in surfaces:
         flat = np.flatnonzero(surface.mask)
@@ -254,7 +248,7 @@ def placement_space(
         shapely.prepare(outline)
         outlines.append(outline)
         hulls.append(outline.convex_hull)
-        evidence.append(_plane_evidence(scene, surface, hulls[-1], clearance_m))
+        evidence.append(_plane_evidence(rays, points, surface, hulls[-1], clearance_m))
     return PlacementSpace(
         tuple(surfaces),
         tuple(pixel_indices),

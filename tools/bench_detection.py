@@ -24,15 +24,11 @@ import time
 from pathlib import Path
 
 import numpy as np
-from heldout_rooms import ROOMS, held_out_view, room_with_objects
-from procedural_rooms import render_room
+from heldout_rooms import ROOMS, held_out_view, write_backgrounds, write_test_set
 
 from scene3d.generate import JobConfig, generate
 from scene3d.io import catalog
-from scene3d.io.files import staged_dir
-from scene3d.io.folder import write_scene_folder
 from scene3d.protocols import Experiment, run_experiment, table_markdown
-from scene3d.writers.dataset import DatasetSpec, finish_dataset, write_image
 
 TRAIN_ROOMS = ("kitchen", "dining", "shelf")
 TRAIN_OBJECTS = ("soda_can_0", "soda_can_1", "mug_0", "mug_1", "mug_2", "bottle_0", "bottle_1")
@@ -43,13 +39,12 @@ METHODS = {"3D": "3d", "SP-BL-SS": "SP-BL-SS", "RP-SI-RS": "RP-SI-RS"}
 def render_backgrounds(data: Path, views_per_room: int, seed: int) -> list[str]:
     """Empty views of the training rooms, imported into the catalog at ``data``; their ids."""
     rng = np.random.default_rng([seed, 1])
-    ids = []
-    for room in TRAIN_ROOMS:
-        for view in range(views_per_room):
-            spec = held_out_view(ROOMS[room](), rng, f"background_{room}_{view:02d}")
-            write_scene_folder(render_room(spec, "tools/bench_detection.py"), data / "scenes" / spec.scene_id)
-            ids.append(spec.scene_id)
-    return ids
+    views = [
+        held_out_view(ROOMS[room](), rng, f"background_{room}_{view:02d}")
+        for room in TRAIN_ROOMS
+        for view in range(views_per_room)
+    ]
+    return write_backgrounds(views, data / "scenes")
 
 
 def render_test_set(out: Path, views: dict[str, int], seed: int) -> None:
@@ -57,21 +52,10 @@ def render_test_set(out: Path, views: dict[str, int], seed: int) -> None:
     rng = np.random.default_rng([seed, 2])
     specs = [
         held_out_view(ROOMS[room](), rng, f"test_{room}_{v:02d}")
-        for room, count in views.items()
-        for v in range(count)
+        for room, n in views.items()
+        for v in range(n)
     ]
-    assets = catalog.load_objects(list(TEST_OBJECTS))
-    spec = DatasetSpec(
-        tuple(sorted({a.category for a in assets})),
-        tuple(a.name for a in assets),
-        tuple(s.scene_id for s in specs),
-    )
-    with staged_dir(out, overwrite=True) as staging:
-        records = []
-        for index, room_spec in enumerate(specs):
-            composite = room_with_objects(room_spec, assets, 4, rng)
-            records.append(write_image(staging, index, composite, [seed, index], spec))
-        finish_dataset(staging, records, spec, assets, "held-out procedural rooms, objects ray traced in")
+    write_test_set(specs, catalog.load_objects(list(TEST_OBJECTS)), 4, rng, seed, out)
 
 
 def main() -> None:

@@ -176,6 +176,35 @@ def room_with_objects(
     return Composite(scene.scene_id, k, scene.rgb, instances, scene.depth_m, placed, tuple(annotations), None)
 
 
+def write_backgrounds(views: list[RoomSpec], folder: Path) -> list[str]:
+    """Render ``views`` empty into scene folders ``folder/<scene id>``; return their ids."""
+    for view in views:
+        write_scene_folder(render_room(view, "tools/heldout_rooms.py"), folder / view.scene_id)
+        print(f"rendered {view.scene_id}", flush=True)
+    return [view.scene_id for view in views]
+
+
+def write_test_set(
+    views: list[RoomSpec],
+    assets: list[ObjectAsset],
+    per_image: int,
+    rng: np.random.Generator,
+    seed: int,
+    out: Path,
+) -> None:
+    """A dataset at ``out`` (written whole or not at all): each view with objects ray traced in."""
+    spec = DatasetSpec.for_assets(assets, tuple(v.scene_id for v in views))
+    with staged_dir(out, overwrite=True) as staging:
+        records = []
+        for index, view in enumerate(views):
+            composite = room_with_objects(view, assets, per_image, rng)
+            records.append(write_image(staging, index, composite, [seed, index], spec))
+            print(f"rendered {view.scene_id}: {len(composite.annotations)} objects", flush=True)
+        finish_dataset(
+            staging, records, spec, assets, "scene3d held-out procedural rooms (objects ray traced in)"
+        )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("what", choices=["test", "backgrounds"])
@@ -193,26 +222,12 @@ def main() -> None:
         for room in rooms
         for v in range(args.views)
     ]
-    with staged_dir(args.out, overwrite=True) as staging:
-        if args.what == "backgrounds":
-            for view in views:
-                write_scene_folder(render_room(view, "tools/heldout_rooms.py"), staging / view.scene_id)
-                print(f"rendered {view.scene_id}", flush=True)
-            return
-        assets = catalog.load_objects([n.strip() for n in args.objects.split(",") if n.strip()])
-        spec = DatasetSpec(
-            tuple(sorted({a.category for a in assets})),
-            tuple(a.name for a in assets),
-            tuple(v.scene_id for v in views),
-        )
-        records = []
-        for index, view in enumerate(views):
-            composite = room_with_objects(view, assets, args.per_image, rng)
-            records.append(write_image(staging, index, composite, [args.seed, index], spec))
-            print(f"rendered {view.scene_id}: {len(composite.annotations)} objects", flush=True)
-        finish_dataset(
-            staging, records, spec, assets, "scene3d held-out procedural rooms (objects ray traced in)"
-        )
+    if args.what == "backgrounds":
+        with staged_dir(args.out, overwrite=True) as staging:
+            write_backgrounds(views, staging)
+        return
+    assets = catalog.load_objects([n.strip() for n in args.objects.split(",") if n.strip()])
+    write_test_set(views, assets, args.per_image, rng, args.seed, args.out)
 
 
 if __name__ == "__main__":

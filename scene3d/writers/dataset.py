@@ -57,6 +57,18 @@ class DatasetSpec:
     formats: tuple[str, ...] = ("coco",)
     previews: bool = True
 
+    @classmethod
+    def for_assets(
+        cls,
+        assets: list[ObjectAsset],
+        scenes: tuple[str, ...],
+        formats: tuple[str, ...] = ("coco",),
+        previews: bool = True,
+    ) -> DatasetSpec:
+        """The spec of a dataset of ``assets`` (categories sorted, assets in the order given)."""
+        categories = tuple(sorted({a.category for a in assets}))
+        return cls(categories, tuple(a.name for a in assets), tuple(scenes), tuple(formats), previews)
+
 
 def depth_to_mm_png(depth_m: np.ndarray) -> bytes:
     """16-bit PNG bytes of depth in millimetres (0 stays 0; beyond 65.535 m clips)."""
