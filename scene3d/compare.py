@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import html
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -97,13 +97,13 @@ class _Tally:
     object_pixels: int = 0
     behind_scene_pixels: int = 0
     unsupported: int = 0
-    scale_errors: list[float] | None = None
+    scale_errors: list[float] = field(default_factory=list)
     boxes: int = 0
     boxes_with_hidden: int = 0
     seconds: float = 0.0
 
     def metrics(self, method: str) -> MethodMetrics:
-        errors = self.scale_errors or []
+        errors = self.scale_errors
         return MethodMetrics(
             method,
             self.images,
@@ -139,10 +139,7 @@ def _count(
         base, height_m, upright = bases[annotation.instance_id - 1]
         if upright and base[2] > 0:
             expected = focal * height_m / base[2]
-            tally.scale_errors = [
-                *(tally.scale_errors or []),
-                abs(annotation.amodal_bbox_xywh[3] / expected - 1),
-            ]
+            tally.scale_errors.append(abs(annotation.amodal_bbox_xywh[3] / expected - 1))
         seen = annotation.mask & ~behind
         tally.boxes += 1
         tally.boxes_with_hidden += (not seen.any()) or annotation.bbox_xywh != tight_box(seen)
