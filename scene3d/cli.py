@@ -17,7 +17,8 @@ from scene3d.backends import MODELS
 from scene3d.baseline import PAPER_VARIANTS, Variant, parse_variant
 from scene3d.compare import compare
 from scene3d.compose import BLENDERS, HolePolicy
-from scene3d.errors import InputError
+from scene3d.engines import ENGINES
+from scene3d.errors import InputError, Scene3dError
 from scene3d.experiment import TrainParams, run_evaluation, run_training
 from scene3d.generate import JobConfig, generate, make_config, read_config
 from scene3d.io import catalog, nyu_labeled
@@ -211,6 +212,13 @@ def _add_generate(commands) -> None:
     )
     generate.add_argument("--out", type=Path, required=True, help="output folder")
     generate.add_argument("--workers", type=_positive_int, default=1, help="worker processes (default 1)")
+    generate.add_argument(
+        "--engine",
+        choices=ENGINES,
+        default="local",
+        help="local processes, or Ray (the ray extra; a new local Ray with --workers CPUs unless --address)",
+    )
+    generate.add_argument("--address", help="with --engine ray: the cluster to join (auto: the running one)")
     generate.add_argument("--resume", action="store_true", help="finish an interrupted job in --out")
     _add_composite_options(generate)
 
@@ -440,7 +448,16 @@ def _compare(args: argparse.Namespace) -> int:
 def _generate(args: argparse.Namespace) -> int:
     base = read_config(args.config) if args.config else {}
     config = make_config(_config_values(args, base), str(args.config or "command line"))
-    summary = generate(config, args.out, args.workers, args.resume, args.overwrite, args.data_dir)
+    summary = generate(
+        config,
+        args.out,
+        args.workers,
+        args.resume,
+        args.overwrite,
+        args.data_dir,
+        engine=args.engine,
+        address=args.address,
+    )
     _report(summary, args.out)
     return 0
 
@@ -636,9 +653,9 @@ def main(argv: list[str] | None = None) -> int:
     }
     try:
         return handlers[args.command](args)
-    except InputError as error:
+    except Scene3dError as error:
         print(f"scene3d: error: {error}", file=sys.stderr)
-        return 2
+        return 2 if isinstance(error, InputError) else 1
 
 
 if __name__ == "__main__":

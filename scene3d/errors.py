@@ -1,8 +1,10 @@
-"""The one exception type for problems with a user's input.
+"""The exceptions a user sees as one line.
 
 Anything that a user can fix by changing a file, a scene id or a flag raises
-:class:`InputError`. The CLI prints it as one line (``path: reason``) and exits
-with status 2. Every other exception is a bug in scene3d.
+:class:`InputError`; the CLI prints it as one line (``path: reason``) and exits with
+status 2. A job that the machine could not finish (a full disk, workers that keep
+dying) raises :class:`JobError`: one line, status 1. Every other exception is a bug
+in scene3d.
 """
 
 from __future__ import annotations
@@ -10,8 +12,8 @@ from __future__ import annotations
 from pathlib import Path
 
 
-class InputError(Exception):
-    """A problem with user input, carrying the file (or id) it concerns and why."""
+class Scene3dError(Exception):
+    """A problem reported as ``where: reason``: the file (or id) it concerns and why."""
 
     def __init__(self, where: str | Path, reason: str) -> None:
         self.where = str(where)
@@ -21,3 +23,12 @@ class InputError(Exception):
     def __reduce__(self) -> tuple:
         """Pickle by (where, reason), so the error crosses from worker processes intact."""
         return (type(self), (self.where, self.reason))
+
+
+class InputError(Scene3dError):
+    """A problem with user input."""
+
+
+class JobError(Scene3dError):
+    """A job that could not finish for a reason outside its input; what was written so
+    far is complete, and ``--resume`` goes on from there."""

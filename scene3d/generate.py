@@ -16,11 +16,9 @@ from __future__ import annotations
 import dataclasses
 import fnmatch
 import json
-import multiprocessing
 import shutil
 import sys
 from collections import Counter
-from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -31,7 +29,8 @@ from scene3d import __version__
 from scene3d.appearance import SensorParams, ShadowParams
 from scene3d.baseline import ObjectView, PasteParams, object_view, parse_variant, paste_composite
 from scene3d.compose import BLENDERS, HolePolicy, OcclusionParams
-from scene3d.errors import InputError
+from scene3d.engines import make_engine
+from scene3d.errors import InputError, JobError
 from scene3d.io import catalog
 from scene3d.io.files import json_bytes, read_settings, write_bytes_atomic
 from scene3d.objects import ObjectAsset
@@ -39,7 +38,15 @@ from scene3d.pipeline import Composite, CompositeParams, SceneGeometry, analyse_
 from scene3d.placement import POSITIONS, PlacementParams, PlacementSpace, placement_space
 from scene3d.render import PyrenderRenderer, Renderer
 from scene3d.scene import Scene
-from scene3d.writers.dataset import FORMATS, DatasetSpec, finish_dataset, read_records, write_image
+from scene3d.writers.dataset import (
+    FORMATS,
+    DatasetSpec,
+    EncodedImage,
+    encode_image,
+    finish_dataset,
+    read_records,
+    write_encoded,
+)
 
 
 @dataclass(frozen=True)
@@ -206,10 +213,9 @@ class _UnusableScene:
 class _Worker:
     """What one process keeps between images: the assets, its renderer, analysed scenes."""
 
-    def __init__(self, config: JobConfig, data: Path | None, out: Path) -> None:
+    def __init__(self, config: JobConfig, data: Path | None) -> None:
         self.config = config
         self.data = data
-        self.out = out
         self.params = config.composite_params()
         self.assets: list[ObjectAsset] = catalog.load_objects(list(config.assets), data)
         self.renderer: Renderer | None = None
@@ -232,8 +238,8 @@ class _Worker:
     def spec(self, scene_ids: tuple[str, ...]) -> DatasetSpec:
         return DatasetSpec.for_assets(self.assets, scene_ids, self.config.formats, self.config.previews)
 
-    def make_image(self, index: int, ref: str, scene_ids: tuple[str, ...]) -> dict:
-        """Composite image ``index`` on scene ``ref`` and write it; return its record."""
+    def make_image(self, index: int, ref: str, scene_ids: tuple[str, ...]) -> EncodedImage:
+        """Composite image ``index`` on scene ``ref``, encoded as the dataset's files."""
         prepared = self.prepare(ref)
         assert isinstance(prepared, _PreparedScene), "only usable scenes get images"
         if self.renderer is None:
@@ -254,7 +260,7 @@ class _Worker:
             )
         else:
             composite = self.paste(prepared, rng)
-        return write_image(self.out, index, composite, seed, self.spec(scene_ids))
+        return encode_image(index, composite, seed, self.spec(scene_ids))
 
     def paste(self, prepared: _PreparedScene, rng: np.random.Generator) -> Composite:
         """A 2D baseline composite: objects drawn uniformly, pasted as the config's variant."""
@@ -280,11 +286,20 @@ class _Worker:
 
 
 _WORKER: _Worker | None = None
+"""This process's worker (engines set it up once per process)."""
 
 
-def _start_worker(config: JobConfig, data: Path | None, out: Path) -> None:
+def _start_worker(config: JobConfig, data: Path | None) -> None:
     global _WORKER
-    _WORKER = _Worker(config, data, out)
+    _stop_worker()
+    _WORKER = _Worker(config, data)
+
+
+def _stop_worker() -> None:
+    global _WORKER
+    if _WORKER is not None:
+        _WORKER.close()
+        _WORKER = None
 
 
 def _check_scene(ref: str) -> tuple[str, str | None]:
@@ -295,39 +310,8 @@ def _check_scene(ref: str) -> tuple[str, str | None]:
     return prepared.scene.scene_id, None
 
 
-def _image_task(task: tuple[int, str, tuple[str, ...]]) -> dict:
+def _image_task(task: tuple[int, str, tuple[str, ...]]) -> EncodedImage:
     return _WORKER.make_image(*task)
-
-
-class _Engine:
-    """Runs tasks in this process (one worker) or a pool of spawned processes."""
-
-    def __init__(self, config: JobConfig, data: Path | None, out: Path, workers: int) -> None:
-        self.workers = workers
-        self.pool = None
-        if workers > 1:
-            context = multiprocessing.get_context("spawn")
-            self.pool = context.Pool(workers, _start_worker, (config, data, out))
-        else:
-            _start_worker(config, data, out)
-
-    def map(self, function, tasks: list) -> list:
-        return self.pool.map(function, tasks) if self.pool else [function(t) for t in tasks]
-
-    def imap_unordered(self, function, tasks: list) -> Iterator:
-        if self.pool:
-            return self.pool.imap_unordered(function, tasks)
-        return (function(t) for t in tasks)
-
-    def close(self, abort: bool = False) -> None:
-        """Wait for the workers to finish (or, with ``abort``, stop them) and free the renderer."""
-        global _WORKER
-        if self.pool is not None:
-            (self.pool.terminate if abort else self.pool.close)()
-            self.pool.join()
-        elif _WORKER is not None:
-            _WORKER.close()
-            _WORKER = None
 
 
 def _remove_partial_files(out: Path) -> None:
@@ -390,18 +374,24 @@ def generate(
     overwrite: bool = False,
     data: Path | None = None,
     progress: bool | None = None,
+    engine: str = "local",
+    address: str | None = None,
 ) -> dict:
     """Run a dataset job into ``out`` and return its summary (see the module docstring).
 
-    InputError before anything is written if a scene or object cannot be loaded or no
-    scene has a support surface; ``progress`` (default: stderr is a terminal) shows a bar.
+    ``engine`` (see scene3d.engines.ENGINES) runs the images on ``workers`` processes;
+    ``address`` is a Ray cluster's. Workers only compute; this process writes every
+    file. InputError before anything is written if a scene or object cannot be loaded
+    or no scene has a support surface; JobError if the disk refuses a file (what was
+    written is complete; resume later). ``progress`` (default: stderr is a terminal)
+    shows a bar.
     """
     config.validate("config")
     refs = expand_scenes(config.scenes, data)
     assets = catalog.load_objects(list(config.assets), data)
-    engine = _Engine(config, data, out, workers)
+    runner = make_engine(engine, _start_worker, _stop_worker, (config, data), workers, address)
     try:
-        checks = engine.map(_check_scene, list(refs))
+        checks = runner.map(_check_scene, list(refs))
         skipped = {scene_id: reason for scene_id, reason in checks if reason is not None}
         usable = [ref for ref, (_, reason) in zip(refs, checks, strict=True) if reason is None]
         if len(refs) == 1 and not usable:
@@ -417,13 +407,35 @@ def generate(
         with tqdm(
             total=config.images, initial=config.images - len(tasks), unit="image", disable=not show
         ) as bar:
-            for record in engine.imap_unordered(_image_task, tasks):
-                done[record["index"]] = record
+            for encoded in runner.imap_unordered(_image_task, tasks):
+                done[encoded.index] = write_encoded(out, encoded)
                 bar.update()
-    except BaseException:
-        engine.close(abort=True)
+    except BaseException as error:
+        runner.close(abort=True)
+        if isinstance(error, JobError):
+            raise _resumable(error) from None
         raise
-    engine.close()
+    runner.close()
+    try:
+        return _finish(out, config, assets, scene_ids, done, skipped)
+    except JobError as error:
+        raise _resumable(error) from None
+
+
+def _resumable(error: JobError) -> JobError:
+    """``error`` with the hint that the job can be finished later."""
+    return JobError(error.where, f"{error.reason}; what is written is complete, --resume finishes the job")
+
+
+def _finish(
+    out: Path,
+    config: JobConfig,
+    assets: list[ObjectAsset],
+    scene_ids: tuple[str, ...],
+    done: list[dict],
+    skipped: dict[str, str],
+) -> dict:
+    """Write the dataset files, the summary and the manifest (last) of a job whose images are done."""
     spec = DatasetSpec.for_assets(assets, scene_ids, config.formats, config.previews)
     finish_dataset(out, done, spec, assets, f"scene3d {__version__}: {len(done)} composites")
     summary = _summary(done, spec, config, skipped)

@@ -19,7 +19,7 @@ from scene3d.scene import Scene
 from scene3d.synthetic import box, raycast
 
 from scenes import NYU, camera_pose
-from tests_support import run_cli
+from tests_support import assert_same_tree, run_cli
 
 JOB = JobConfig(
     scenes=("demo_kitchen_0001", "demo_office_0001"),
@@ -29,17 +29,6 @@ JOB = JobConfig(
     seed=11,
     formats=("coco", "yolo", "voc", "bop"),
 )
-
-
-def tree_bytes(root: Path) -> dict[str, bytes]:
-    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
-
-
-def assert_same_tree(a: Path, b: Path) -> None:
-    first, second = tree_bytes(a), tree_bytes(b)
-    assert sorted(first) == sorted(second)
-    different = [name for name in first if first[name] != second[name]]
-    assert not different
 
 
 @pytest.fixture(scope="module")

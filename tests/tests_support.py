@@ -3,9 +3,13 @@
 from __future__ import annotations
 
 import contextlib
+import os
+import signal
 import threading
-from collections.abc import Iterator
+import time
+from collections.abc import Callable, Iterator
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from pathlib import Path
 
 import numpy as np
 
@@ -79,3 +83,73 @@ def run_cli(capsys, *args: str) -> tuple[int, str, str]:
     code = main(list(args))
     captured = capsys.readouterr()
     return code, captured.out, captured.err
+
+
+def tree_bytes(root: Path) -> dict[str, bytes]:
+    """Every file under ``root`` by relative path."""
+    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+def assert_same_tree(a: Path, b: Path) -> None:
+    """The two folders hold the same files with the same bytes."""
+    first, second = tree_bytes(a), tree_bytes(b)
+    assert sorted(first) == sorted(second)
+    different = [name for name in first if first[name] != second[name]]
+    assert not different
+
+
+def assert_partial_tree(reference: Path, partial: Path) -> None:
+    """Every visible file of an interrupted job's folder is complete (the reference's bytes),
+    every image with a record has all its files, and only a finished job has a manifest."""
+    expected = tree_bytes(reference)
+    found = tree_bytes(partial) if partial.is_dir() else {}
+    visible = {name: data for name, data in found.items() if not Path(name).name.startswith(".")}
+    assert not [name for name in visible if name not in expected], "files the finished job does not have"
+    assert not [name for name, data in visible.items() if data != expected[name]], "incomplete files"
+    if "manifest.json" in visible:
+        assert sorted(visible) == sorted(expected)
+    for record in (n for n in visible if n.startswith("records/")):
+        stem = Path(record).stem
+        missing = [n for n in expected if Path(n).name.startswith(stem) and n not in visible]
+        assert not missing, f"image {stem} has a record but lacks {missing}"
+
+
+class KillOnce(threading.Thread):
+    """SIGKILLs the first process ``find()`` names once ``ready()`` holds (polling)."""
+
+    def __init__(self, find: Callable[[], int | None], ready: Callable[[], bool], timeout_s: float = 180.0):
+        super().__init__(daemon=True)
+        self.find, self.ready, self.timeout_s = find, ready, timeout_s
+        self.killed: int | None = None
+        self.done = threading.Event()
+
+    def run(self) -> None:
+        deadline = time.monotonic() + self.timeout_s
+        while not self.done.is_set() and time.monotonic() < deadline:
+            pid = self.find() if self.ready() else None
+            if pid is not None:
+                os.kill(pid, signal.SIGKILL)
+                self.killed = pid
+                return
+            time.sleep(0.01)
+
+
+def processes(match: Callable[[int, str], bool]) -> list[int]:
+    """Pids of this machine's processes for which ``match(parent pid, command line)`` holds."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+            parent = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
+        except (OSError, ValueError, IndexError):
+            continue
+        if match(parent, cmdline):
+            found.append(int(entry.name))
+    return found
+
+
+def records_written(out: Path) -> int:
+    """How many images of a job in ``out`` are complete."""
+    return len(list((out / "records").glob("*.json"))) if (out / "records").is_dir() else 0

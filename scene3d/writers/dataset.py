@@ -84,26 +84,38 @@ def record_path(folder: Path, index: int) -> Path:
     return folder / "records" / f"{index:06d}.json"
 
 
-def write_image(folder: Path, index: int, composite: Composite, seed: list[int], spec: DatasetSpec) -> dict:
-    """Write image ``index`` of a dataset (all its files, the record last) and return its record."""
+@dataclass(frozen=True, eq=False)
+class EncodedImage:
+    """One image of a dataset, encoded and not yet written.
+
+    Attributes:
+        index: the image's number in the dataset.
+        files: file contents by path relative to the dataset folder (the record excluded).
+        record: what the whole-dataset files need of this image (see finish_dataset).
+    """
+
+    index: int
+    files: dict[str, bytes]
+    record: dict
+
+
+def encode_image(index: int, composite: Composite, seed: list[int], spec: DatasetSpec) -> EncodedImage:
+    """Image ``index`` of a dataset as file contents and its record (nothing is written)."""
     stem = f"{index:06d}"
     h, w = composite.instances.shape
     annotations = list(composite.annotations)
     rgb_png, depth_png = encode_png(composite.rgb), depth_to_mm_png(composite.depth_m)
-    write_bytes_atomic(folder / "images" / f"{stem}.png", rgb_png)
-    write_bytes_atomic(
-        folder / "instances" / f"{stem}.png", encode_png(composite.instances.astype(np.uint16))
-    )
-    write_bytes_atomic(folder / "depth" / f"{stem}.png", depth_png)
+    files = {
+        f"images/{stem}.png": rgb_png,
+        f"instances/{stem}.png": encode_png(composite.instances.astype(np.uint16)),
+        f"depth/{stem}.png": depth_png,
+    }
     if spec.previews:
-        write_bytes_atomic(
-            folder / "previews" / f"{stem}.png", encode_png(draw_preview(composite.rgb, annotations))
-        )
+        files[f"previews/{stem}.png"] = encode_png(draw_preview(composite.rgb, annotations))
     if "yolo" in spec.formats:
-        text = yolo_labels(annotations, list(spec.categories), w, h)
-        write_bytes_atomic(folder / "labels" / f"{stem}.txt", text.encode())
+        files[f"labels/{stem}.txt"] = yolo_labels(annotations, list(spec.categories), w, h).encode()
     if "voc" in spec.formats:
-        write_bytes_atomic(folder / "voc" / f"{stem}.xml", voc_xml(f"{stem}.png", annotations, w, h))
+        files[f"voc/{stem}.xml"] = voc_xml(f"{stem}.png", annotations, w, h)
     record = {
         "index": index,
         "scene_id": composite.scene_id,
@@ -117,23 +129,31 @@ def write_image(folder: Path, index: int, composite: Composite, seed: list[int],
         ],
     }
     if "bop" in spec.formats:
-        scene_dir = folder / bop.scene_folder(spec.scenes.index(composite.scene_id))
-        write_bytes_atomic(scene_dir / "rgb" / f"{stem}.png", rgb_png)
-        write_bytes_atomic(scene_dir / "depth" / f"{stem}.png", depth_png)
+        scene_dir = bop.scene_folder(spec.scenes.index(composite.scene_id))
+        files[f"{scene_dir}/rgb/{stem}.png"] = rgb_png
+        files[f"{scene_dir}/depth/{stem}.png"] = depth_png
         for number, annotation in enumerate(annotations):
-            write_bytes_atomic(
-                scene_dir / "mask" / f"{stem}_{number:06d}.png", _mask_png(annotation.amodal_mask)
-            )
-            write_bytes_atomic(
-                scene_dir / "mask_visib" / f"{stem}_{number:06d}.png", _mask_png(annotation.mask)
-            )
+            files[f"{scene_dir}/mask/{stem}_{number:06d}.png"] = _mask_png(annotation.amodal_mask)
+            files[f"{scene_dir}/mask_visib/{stem}_{number:06d}.png"] = _mask_png(annotation.mask)
         record["bop"] = {
             "gt": [bop.gt_entry(a, spec.assets.index(a.asset_name) + 1) for a in annotations],
             "gt_info": [bop.gt_info_entry(a, composite.depth_m) for a in annotations],
             "camera": bop.camera_entry(composite.intrinsics),
         }
-    write_bytes_atomic(record_path(folder, index), json_bytes(record))
-    return record
+    return EncodedImage(index, files, record)
+
+
+def write_encoded(folder: Path, image: EncodedImage) -> dict:
+    """Write an encoded image into a dataset folder, its record last; return the record."""
+    for relative, data in image.files.items():
+        write_bytes_atomic(folder / relative, data)
+    write_bytes_atomic(record_path(folder, image.index), json_bytes(image.record))
+    return image.record
+
+
+def write_image(folder: Path, index: int, composite: Composite, seed: list[int], spec: DatasetSpec) -> dict:
+    """Write image ``index`` of a dataset (all its files, the record last) and return its record."""
+    return write_encoded(folder, encode_image(index, composite, seed, spec))
 
 
 def read_records(folder: Path, count: int) -> list[dict | None]:

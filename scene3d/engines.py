@@ -1,0 +1,234 @@
+"""Where a job's tasks run: in this process, in local worker processes, or on a Ray cluster.
+
+An engine applies one module-level function to many tasks. Each worker process is set
+up once with ``initializer(*initargs)`` (it loads assets, starts a renderer) and keeps
+that state between tasks; results come back to the caller, which does all the writing,
+so a worker never leaves a file behind. A worker that dies (killed, out of memory) is
+replaced and its unfinished tasks run again, up to ``retries`` times. Results arrive in
+any order, so a task's result must depend on the task alone.
+
+Ray is imported only by :class:`RayEngine` (the ``ray`` extra); the local engines need
+nothing beyond the standard library.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import multiprocessing
+import uuid
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures.process import BrokenProcessPool
+from typing import Any, Protocol
+
+from scene3d.errors import InputError, JobError, Scene3dError
+
+ENGINES = ("local", "ray")
+"""Engine names for ``scene3d generate --engine``."""
+
+IN_FLIGHT_PER_WORKER = 4
+"""Tasks handed out ahead per worker: keeps workers busy while bounding held results."""
+
+
+class Engine(Protocol):
+    """Runs ``function(task)`` for every task in worker processes set up for the job."""
+
+    def map(self, function: Callable, tasks: list) -> list:
+        """Results in task order."""
+        ...
+
+    def imap_unordered(self, function: Callable, tasks: list) -> Iterator:
+        """Results as they finish."""
+        ...
+
+    def close(self, abort: bool = False) -> None:
+        """Wait for the workers (or, with ``abort``, stop them) and free their state."""
+        ...
+
+
+class InProcessEngine:
+    """One worker: this process."""
+
+    def __init__(self, initializer: Callable, finalizer: Callable, initargs: tuple) -> None:
+        initializer(*initargs)
+        self.finalizer = finalizer
+
+    def map(self, function: Callable, tasks: list) -> list:
+        return [function(task) for task in tasks]
+
+    def imap_unordered(self, function: Callable, tasks: list) -> Iterator:
+        return (function(task) for task in tasks)
+
+    def close(self, abort: bool = False) -> None:
+        self.finalizer()
+
+
+class ProcessEngine:
+    """Spawned local worker processes; a pool whose worker died is rebuilt and its unfinished
+    tasks resubmitted (``retries`` times per job)."""
+
+    def __init__(self, initializer: Callable, initargs: tuple, workers: int, retries: int = 2) -> None:
+        self.initializer, self.initargs, self.workers = initializer, initargs, workers
+        self.retries_left = retries
+        self.pool = self._start()
+
+    def _start(self) -> concurrent.futures.ProcessPoolExecutor:
+        return concurrent.futures.ProcessPoolExecutor(
+            self.workers, multiprocessing.get_context("spawn"), self.initializer, self.initargs
+        )
+
+    def map(self, function: Callable, tasks: list) -> list:
+        results = dict(self._run(function, list(enumerate(tasks))))
+        return [results[i] for i in range(len(tasks))]
+
+    def imap_unordered(self, function: Callable, tasks: list) -> Iterator:
+        return (result for _, result in self._run(function, list(enumerate(tasks))))
+
+    def _run(self, function: Callable, numbered: list[tuple[int, Any]]) -> Iterator[tuple[int, Any]]:
+        """(number, result) pairs as tasks finish, rebuilding the pool when a worker dies."""
+        waiting = list(reversed(numbered))
+        running: dict[concurrent.futures.Future, tuple[int, Any]] = {}
+        while waiting or running:
+            while waiting and len(running) < self.workers * IN_FLIGHT_PER_WORKER:
+                number, task = waiting.pop()
+                running[self.pool.submit(function, task)] = (number, task)
+            finished, _ = concurrent.futures.wait(running, return_when=concurrent.futures.FIRST_COMPLETED)
+            broken = False
+            for future in finished:
+                number, task = running.pop(future)
+                if isinstance(future.exception(), BrokenProcessPool):
+                    broken = True
+                    waiting.append((number, task))
+                else:
+                    yield number, future.result()
+            if broken:
+                waiting.extend(running.values())
+                running.clear()
+                self._restart()
+
+    def _restart(self) -> None:
+        if self.retries_left == 0:
+            raise JobError("worker processes", "a worker died too often (killed or out of memory?)")
+        self.retries_left -= 1
+        self.pool.shutdown(wait=True, cancel_futures=True)
+        self.pool = self._start()
+
+    def close(self, abort: bool = False) -> None:
+        if abort:
+            for process in list(getattr(self.pool, "_processes", {}).values()):
+                process.terminate()
+        self.pool.shutdown(wait=True, cancel_futures=abort)
+
+
+_RAY_JOB: str | None = None
+"""The job a Ray worker process was last set up for."""
+
+
+def _ray_task(job: str, initializer: Callable, initargs: tuple, function: Callable, task: Any) -> Any:
+    """Run ``function(task)`` in a Ray worker, setting the worker up first if the job is new."""
+    global _RAY_JOB
+    if job != _RAY_JOB:
+        initializer(*initargs)
+        _RAY_JOB = job
+    return function(task)
+
+
+class RayEngine:
+    """Tasks on a Ray cluster: a new local one with ``workers`` CPUs, or the one at ``address``
+    (``auto`` finds a running one). Scene and object paths must be readable on every node;
+    results return to this process, so the output folder need not be shared.
+
+    A task whose worker dies runs again (``retries`` times); an OSError in a task (a
+    node's file system) is retried too.
+    """
+
+    def __init__(
+        self,
+        initializer: Callable,
+        initargs: tuple,
+        workers: int,
+        address: str | None = None,
+        retries: int = 3,
+    ) -> None:
+        try:
+            import ray
+        except ImportError:
+            raise InputError("--engine ray", "Ray is not installed (pip install 'scene3d[ray]')") from None
+        self.ray = ray
+        self.started_here = not ray.is_initialized()
+        if self.started_here:
+            try:
+                ray.init(
+                    address=address,
+                    num_cpus=workers if address is None else None,
+                    include_dashboard=False,
+                    logging_level="ERROR",
+                    log_to_driver=False,
+                    configure_logging=True,
+                )
+            except ConnectionError as error:
+                raise InputError(address or "ray", f"cannot connect to the Ray cluster ({error})") from None
+        self.in_flight = max(1, int(ray.cluster_resources().get("CPU", workers))) * IN_FLIGHT_PER_WORKER
+        self.remote = ray.remote(max_retries=retries, retry_exceptions=[OSError])(_ray_task)
+        self.setup = (uuid.uuid4().hex, ray.put(initializer), ray.put(initargs))
+        self.pending: list = []
+
+    def map(self, function: Callable, tasks: list) -> list:
+        results = dict(self._run(function, enumerate(tasks)))
+        return [results[i] for i in range(len(tasks))]
+
+    def imap_unordered(self, function: Callable, tasks: list) -> Iterator:
+        return (result for _, result in self._run(function, enumerate(tasks)))
+
+    def _run(self, function: Callable, numbered: Iterable[tuple[int, Any]]) -> Iterator[tuple[int, Any]]:
+        ray = self.ray
+        waiting = iter(numbered)
+        numbers: dict = {}
+        for number, task in waiting:
+            numbers[self.remote.remote(*self.setup, function, task)] = number
+            if len(numbers) >= self.in_flight:
+                break
+        while numbers:
+            self.pending = list(numbers)
+            (ready,), _ = ray.wait(self.pending, num_returns=1)
+            number = numbers.pop(ready)
+            yield number, self._result(ready)
+            for next_number, task in waiting:
+                numbers[self.remote.remote(*self.setup, function, task)] = next_number
+                break
+        self.pending = []
+
+    def _result(self, ref: Any) -> Any:
+        ray = self.ray
+        try:
+            return ray.get(ref)
+        except ray.exceptions.RayTaskError as error:
+            if isinstance(error.cause, Scene3dError):
+                raise error.cause from None
+            raise
+        except ray.exceptions.RayError as error:
+            raise JobError("ray", f"a task failed on every try ({type(error).__name__})") from None
+
+    def close(self, abort: bool = False) -> None:
+        if abort:
+            for ref in self.pending:
+                self.ray.cancel(ref, force=True)
+        if self.started_here:
+            self.ray.shutdown()
+
+
+def make_engine(
+    name: str,
+    initializer: Callable,
+    finalizer: Callable,
+    initargs: tuple,
+    workers: int,
+    address: str | None = None,
+) -> Engine:
+    """The engine called ``name`` (see ENGINES) with ``workers`` worker processes."""
+    if name == "ray":
+        return RayEngine(initializer, initargs, workers, address)
+    if address is not None:
+        raise InputError("--address", "only the ray engine connects to a cluster")
+    if workers == 1:
+        return InProcessEngine(initializer, finalizer, initargs)
+    return ProcessEngine(initializer, initargs, workers)
