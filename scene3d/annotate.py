@@ -84,10 +84,28 @@ class Silhouette:
     bbox_xywh: tuple[int, int, int, int]
 
 
-def silhouette(padded_mask: np.ndarray, pad_px: int) -> Silhouette:
-    """The Silhouette of a non-empty mask rendered on a canvas padded by ``pad_px`` per side."""
-    inside = padded_mask[pad_px : padded_mask.shape[0] - pad_px, pad_px : padded_mask.shape[1] - pad_px]
-    return Silhouette(inside.copy(), int(padded_mask.sum()), tight_box(padded_mask, (pad_px, pad_px)))
+def silhouette(
+    canvas_mask: np.ndarray, origin_xy: tuple[int, int], image_shape: tuple[int, int]
+) -> Silhouette:
+    """The Silhouette of a mask rendered on a canvas whose top-left pixel is the image's
+    pixel ``origin_xy`` (x, y; the canvas may reach beyond the image of ``image_shape`` (H, W))."""
+    x0, y0 = origin_xy
+    whole = int(canvas_mask.sum())
+    box = tight_box(canvas_mask, (-x0, -y0)) if whole else (0, 0, 0, 0)
+    return Silhouette(paste_window(canvas_mask, origin_xy, image_shape), whole, box)
+
+
+def paste_window(canvas: np.ndarray, origin_xy: tuple[int, int], image_shape: tuple[int, int]) -> np.ndarray:
+    """An image-sized array (H, W, ...) of zeros holding the part of ``canvas`` inside the image,
+    the canvas's top-left pixel at the image's pixel ``origin_xy`` (x, y)."""
+    x0, y0 = origin_xy
+    h, w = image_shape
+    out = np.zeros((h, w, *canvas.shape[2:]), canvas.dtype)
+    top, left = max(y0, 0), max(x0, 0)
+    bottom, right = min(y0 + canvas.shape[0], h), min(x0 + canvas.shape[1], w)
+    if bottom > top and right > left:
+        out[top:bottom, left:right] = canvas[top - y0 : bottom - y0, left - x0 : right - x0]
+    return out
 
 
 def annotate(

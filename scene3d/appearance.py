@@ -12,9 +12,17 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-import shapely
 
 from scene3d.compose import Layer
+
+
+def _grown(box: tuple[slice, slice], margin_px: int, shape: tuple[int, ...]) -> tuple[slice, slice]:
+    """An image region grown by ``margin_px`` on every side, within an image of ``shape``."""
+    rows, cols = box
+    return (
+        slice(max(0, rows.start - margin_px), min(shape[0], rows.stop + margin_px)),
+        slice(max(0, cols.start - margin_px), min(shape[1], cols.stop + margin_px)),
+    )
 
 
 def match_colour(
@@ -31,19 +39,23 @@ def match_colour(
     """
     if strength == 0:
         return layers
-    background = background_rgb.astype(np.float32) / 255.0
     kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * ring_px + 1, 2 * ring_px + 1))
     matched = []
     for index, layer in enumerate(layers):
-        mine = instances == index + 1
-        ring = (cv2.dilate(mine.astype(np.uint8), kernel) > 0) & (instances == 0)
-        if not mine.any() or not ring.any():
+        mine = instances[layer.box] == index + 1
+        if not mine.any():
+            matched.append(layer)
+            continue
+        around_box = _grown(layer.box, ring_px, instances.shape)
+        mine_around = instances[around_box] == index + 1
+        ring = (cv2.dilate(mine_around.astype(np.uint8), kernel) > 0) & (instances[around_box] == 0)
+        if not ring.any():
             matched.append(layer)
             continue
         own = layer.rgb[mine].mean(axis=0) + 1e-3
-        around = background[ring].mean(axis=0) + 1e-3
+        around = background_rgb[around_box][ring].astype(np.float32).mean(axis=0) / 255.0 + 1e-3
         gain = np.clip((around / own) ** strength, 0.5, 2.0).astype(np.float32)
-        matched.append(Layer(np.clip(layer.rgb * gain, 0.0, 1.0), layer.alpha))
+        matched.append(Layer(np.clip(layer.rgb * gain, 0.0, 1.0), layer.alpha, layer.origin_xy))
     return matched
 
 
@@ -62,27 +74,45 @@ class ShadowParams:
         return max(self.min_falloff_m, self.softness * footprint_radius_m)
 
 
+def distance_to_convex_polygon(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
+    """Distance (N,) of points (N, 2) to a convex polygon given by its vertices in order
+    (M, 2), 0 inside it; M < 3 (a segment or a point) works too."""
+    start = polygon
+    end = np.roll(polygon, -1, axis=0)
+    edge = end - start
+    length2 = np.maximum((edge**2).sum(axis=1), 1e-30)
+    offset = points[:, None, :] - start[None, :, :]
+    t = np.clip((offset * edge[None]).sum(axis=2) / length2[None], 0.0, 1.0)
+    nearest = offset - t[..., None] * edge[None]
+    distance = np.sqrt((nearest**2).sum(axis=2)).min(axis=1)
+    if len(polygon) >= 3:
+        cross = edge[None, :, 0] * offset[..., 1] - edge[None, :, 1] * offset[..., 0]
+        inside = np.all(cross >= 0, axis=1) | np.all(cross <= 0, axis=1)
+        distance[inside] = 0.0
+    return distance
+
+
 def contact_shadow(
     shape: tuple[int, int],
     pixel_indices: np.ndarray,
     pixel_uv_m: np.ndarray,
-    footprint_uv_m: shapely.Geometry,
+    footprint_uv_m: np.ndarray,
     falloff_m: float,
     strength: float,
 ) -> np.ndarray:
     """Light factor (H, W) float32 in [1 - strength, 1] of one object's shadow on one surface.
 
     ``pixel_indices`` (N,) are the surface's flat image indices and ``pixel_uv_m`` (N, 2)
-    their plane coordinates; ``footprint_uv_m`` is the object's outline seen from above,
-    in the same plane coordinates. Pixels off the surface keep factor 1.
+    their plane coordinates; ``footprint_uv_m`` (M, 2) is the convex outline of the object
+    seen from above, in the same plane coordinates. Pixels off the surface keep factor 1.
     """
     light = np.ones(shape[0] * shape[1], np.float32)
     if strength <= 0 or len(pixel_indices) == 0:
         return light.reshape(shape)
-    low = np.array(footprint_uv_m.bounds[:2]) - 3.0 * falloff_m
-    high = np.array(footprint_uv_m.bounds[2:]) + 3.0 * falloff_m
+    low = footprint_uv_m.min(axis=0) - 3.0 * falloff_m
+    high = footprint_uv_m.max(axis=0) + 3.0 * falloff_m
     near = np.flatnonzero(np.all((pixel_uv_m >= low) & (pixel_uv_m <= high), axis=1))
-    distance = shapely.distance(footprint_uv_m, shapely.points(pixel_uv_m[near]))
+    distance = distance_to_convex_polygon(pixel_uv_m[near], footprint_uv_m)
     light[pixel_indices[near]] = 1.0 - strength * np.exp(-0.5 * (distance / falloff_m) ** 2)
     return light.reshape(shape)
 
@@ -172,6 +202,28 @@ def sensor_profile(background_rgb: np.ndarray) -> SensorProfile:
     return SensorProfile(estimate_blur_sigma_px(luminance), estimate_noise_sigma(luminance))
 
 
+def _blur_layer(
+    values: np.ndarray, box: tuple[slice, slice], image_shape: tuple[int, int], sigma_px: float
+) -> np.ndarray:
+    """Gaussian blur of a layer's values (h, w, ...) covering ``box`` of the image: zeros
+    beyond the layer's edges inside the image (nothing of the object lies there), mirrored
+    beyond the image's border (as a blur of the whole image would)."""
+    pad = int(np.ceil(4.0 * sigma_px)) + 1
+    widths = [(pad, pad), (pad, pad)] + [(0, 0)] * (values.ndim - 2)
+    padded = np.pad(values, widths, mode="reflect" if min(values.shape[:2]) > pad else "edge")
+    rows, cols = box
+    if rows.start > 0:
+        padded[:pad] = 0
+    if rows.stop < image_shape[0]:
+        padded[-pad:] = 0
+    if cols.start > 0:
+        padded[:, :pad] = 0
+    if cols.stop < image_shape[1]:
+        padded[:, -pad:] = 0
+    blurred = cv2.GaussianBlur(padded, (0, 0), sigma_px, borderType=cv2.BORDER_REFLECT)
+    return blurred[pad:-pad, pad:-pad]
+
+
 def match_sensor(
     layers: list[Layer],
     instances: np.ndarray,
@@ -189,7 +241,7 @@ def match_sensor(
     """
     matched = []
     for index, layer in enumerate(layers):
-        mine = instances == index + 1
+        mine = instances[layer.box] == index + 1
         if not mine.any():
             matched.append(layer)
             continue
@@ -198,8 +250,8 @@ def match_sensor(
             own = estimate_blur_sigma_px(gray(rgb * alpha[..., None]), mine)
             extra = float(np.sqrt(max(0.0, profile.blur_sigma_px**2 - own**2)))
             if extra > 0.05:
-                premultiplied = cv2.GaussianBlur(rgb * alpha[..., None], (0, 0), extra)
-                alpha = cv2.GaussianBlur(alpha, (0, 0), extra)
+                premultiplied = _blur_layer(rgb * alpha[..., None], layer.box, instances.shape, extra)
+                alpha = _blur_layer(alpha, layer.box, instances.shape, extra)
                 unpremultiplied = premultiplied / np.maximum(alpha, 1e-4)[..., None]
                 rgb = np.clip(np.where(alpha[..., None] > 1e-4, unpremultiplied, rgb), 0.0, 1.0)
         if params.noise and profile.noise_sigma > 0:
@@ -209,5 +261,5 @@ def match_sensor(
             rgb = rgb.copy()
             noise = rng.normal(0.0, profile.noise_sigma, (*rgb[box].shape[:2], 1)).astype(np.float32)
             rgb[box] = np.clip(rgb[box] + noise, 0.0, 1.0)
-        matched.append(Layer(rgb.astype(np.float32), alpha.astype(np.float32)))
+        matched.append(Layer(rgb.astype(np.float32), alpha.astype(np.float32), layer.origin_xy))
     return matched

@@ -36,6 +36,7 @@ from scene3d.objects import ObjectAsset
 from scene3d.pipeline import Composite
 from scene3d.render import Lighting, Renderer
 from scene3d.scene import Scene
+from scene3d.timing import stage
 
 POSITIONS_2D = ("RP", "SP")
 BLENDS_2D = {"SI": "none", "BL": "poisson"}
@@ -240,17 +241,15 @@ def _paste_one(
     return None
 
 
-def _layer(scene: Scene, paste: Paste) -> Layer:
-    height, width = scene.depth_m.shape
-    rgb = np.zeros((height, width, 3), np.float32)
-    alpha = np.zeros((height, width), np.float32)
+def _layer(paste: Paste) -> Layer:
+    """The pasted object's colour and coverage over its box."""
     x, y, w, h = paste.box_xywh
     resized = cv2.resize(
         paste.view.rgba, (w, h), interpolation=cv2.INTER_AREA if paste.scale < 1 else cv2.INTER_LINEAR
     )
-    rgb[y : y + h, x : x + w] = resized[..., :3].astype(np.float32) / 255.0
-    alpha[y : y + h, x : x + w] = resized[..., 3].astype(np.float32) / 255.0
-    return Layer(rgb, alpha)
+    return Layer(
+        resized[..., :3].astype(np.float32) / 255.0, resized[..., 3].astype(np.float32) / 255.0, (x, y)
+    )
 
 
 def paste_composite(
@@ -269,7 +268,8 @@ def paste_composite(
     if variant.position == "SP" and len(candidates) == 0:
         reason = "no support-surface pixels (floor excluded)"
     for view in views if reason is None else []:
-        paste = _paste_one(scene, view, variant, candidates, rng, params, pastes)
+        with stage("placement"):
+            paste = _paste_one(scene, view, variant, candidates, rng, params, pastes)
         if paste is None:
             reason = (
                 f"placed {len(pastes)} of {len(views)}: no position for {view.asset.name} after "
@@ -277,13 +277,27 @@ def paste_composite(
             )
             break
         pastes.append(paste)
+    with stage("render"):
+        layers = [_layer(p) for p in pastes]
+    with stage("compose"):
+        return _composite(scene, pastes, layers, variant, params, reason)
+
+
+def _composite(
+    scene: Scene,
+    pastes: list[Paste],
+    layers: list[Layer],
+    variant: Variant,
+    params: PasteParams,
+    reason: str | None,
+) -> Composite:
+    """The composite of pasted objects: later pastes cover earlier ones."""
     instances = np.zeros(scene.depth_m.shape, np.int32)
     depth = scene.depth_m.copy()
     for index, paste in enumerate(pastes):
         instances[paste.mask] = index + 1
         depth[paste.mask] = paste.depth_m
-    blender = BLENDERS[BLENDS_2D[variant.blend]]()
-    rgb = blender.blend(scene.rgb, [_layer(scene, p) for p in pastes], instances)
+    rgb = BLENDERS[BLENDS_2D[variant.blend]]().blend(scene.rgb, layers, instances)
     annotations = []
     for index, paste in enumerate(pastes):
         visible = instances == index + 1

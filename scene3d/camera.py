@@ -30,14 +30,12 @@ class Intrinsics:
 
     def padded(self, pad_px: int) -> Intrinsics:
         """The same camera on a canvas grown by ``pad_px`` pixels on every side."""
-        return Intrinsics(
-            self.fx,
-            self.fy,
-            self.cx + pad_px,
-            self.cy + pad_px,
-            self.width + 2 * pad_px,
-            self.height + 2 * pad_px,
-        )
+        return self.window(-pad_px, -pad_px, self.width + 2 * pad_px, self.height + 2 * pad_px)
+
+    def window(self, x0_px: int, y0_px: int, width: int, height: int) -> Intrinsics:
+        """The same camera on a ``width`` x ``height`` canvas whose top-left pixel is this
+        image's pixel (x0, y0); the canvas may reach beyond the image."""
+        return Intrinsics(self.fx, self.fy, self.cx - x0_px, self.cy - y0_px, width, height)
 
     def pixel_rays(self, offset_px: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
         """Ray directions with z = 1 through every pixel centre, shape (H, W, 3), float64.

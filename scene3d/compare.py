@@ -44,8 +44,7 @@ from scene3d.baseline import (
 from scene3d.compose import BLENDERS, OcclusionParams
 from scene3d.io.files import json_bytes, write_bytes_atomic
 from scene3d.objects import ObjectAsset
-from scene3d.pipeline import Composite, CompositeParams, SceneGeometry, make_composite
-from scene3d.placement import placement_space
+from scene3d.pipeline import Composite, CompositeParams, SceneGeometry, make_composite, prepare_scene
 from scene3d.render import Renderer
 from scene3d.scene import Scene
 from scene3d.writers.dataset import DatasetSpec, finish_dataset, write_image
@@ -166,7 +165,7 @@ def compare(
     """Run the 3D compositor and each 2D variant; write each method's dataset under ``out``
     (``out/3D``, ``out/SP-BL-SS``, ...), ``out/comparison.json`` and ``out/report.html``."""
     spec = DatasetSpec.for_assets(assets, (scene.scene_id,))
-    space = placement_space(scene, geometry.targets, params.placement.clearance_m)
+    prepared = prepare_scene(scene, geometry, params)
     views = {a.name: object_view(a, renderer) for a in assets}
     for asset in assets:
         _ = asset.resting_poses  # computed once per asset: keep it out of the timings
@@ -179,7 +178,7 @@ def compare(
         start = time.perf_counter()
         composite = make_composite(
             scene, geometry, assets, objects_per_image, np.random.default_rng(rng_seed), renderer,
-            BLENDERS["feather"](), params, space, order,
+            BLENDERS["feather"](), params, prepared, order,
         )  # fmt: skip
         seconds = time.perf_counter() - start
         bases = []

@@ -10,6 +10,7 @@ Depth holes (no reading) follow an explicit :class:`HolePolicy`.
 from __future__ import annotations
 
 import enum
+import functools
 import itertools
 from dataclasses import dataclass
 from typing import Protocol
@@ -77,6 +78,11 @@ class OcclusionReference:
     surface_m: np.ndarray
     tolerance_m: np.ndarray
 
+    @functools.cached_property
+    def limit_m(self) -> np.ndarray:
+        """(H, W) the farthest an object pixel may be and still be seen."""
+        return self.surface_m + self.tolerance_m
+
 
 def occlusion_reference(scene_depth_m: np.ndarray, params: OcclusionParams) -> OcclusionReference:
     """The OcclusionReference of a scene depth image (H, W) under ``params``."""
@@ -84,45 +90,76 @@ def occlusion_reference(scene_depth_m: np.ndarray, params: OcclusionParams) -> O
     return OcclusionReference(surface, params.tolerance_m(np.where(np.isfinite(surface), surface, 0.0)))
 
 
-def visible_instances_against(reference: OcclusionReference, object_depths_m: list[np.ndarray]) -> np.ndarray:
+def region(origin_xy: tuple[int, int], shape: tuple[int, ...]) -> tuple[slice, slice]:
+    """Image rows and columns of an array of ``shape`` (h, w, ...) whose top-left pixel is the
+    image's pixel ``origin_xy`` (x, y)."""
+    x, y = origin_xy
+    return slice(y, y + shape[0]), slice(x, x + shape[1])
+
+
+def visible_instances_against(
+    reference: OcclusionReference,
+    object_depths_m: list[np.ndarray],
+    origins_xy: list[tuple[int, int]] | None = None,
+) -> np.ndarray:
     """Exclusive instance map (H, W) int32: k + 1 where object k is visible, 0 elsewhere.
 
-    ``object_depths_m`` are the objects' own z-depth renders (H, W), 0 where absent.
+    ``object_depths_m`` are the objects' own z-depth renders, 0 where absent: whole-image
+    (H, W) arrays, or with ``origins_xy`` crops (h, w) inside the image whose top-left
+    pixels are the image's pixels ``origins_xy[k]``.
     """
-    limit = reference.surface_m + reference.tolerance_m
-    nearest = np.full(limit.shape, np.inf, dtype=np.float64)
+    limit = reference.limit_m
+    nearest = np.full(limit.shape, np.inf, dtype=np.float32)
     instances = np.zeros(limit.shape, dtype=np.int32)
     for index, depth in enumerate(object_depths_m):
-        wins = (depth > 0) & (depth <= limit) & (depth < nearest)
-        nearest[wins] = depth[wins]
-        instances[wins] = index + 1
+        box = region(origins_xy[index] if origins_xy else (0, 0), depth.shape)
+        near, ids = nearest[box], instances[box]
+        wins = (depth > 0) & (depth <= limit[box]) & (depth < near)
+        near[wins] = depth[wins]
+        ids[wins] = index + 1
     return instances
 
 
 def visible_instances(
-    scene_depth_m: np.ndarray, object_depths_m: list[np.ndarray], params: OcclusionParams
+    scene_depth_m: np.ndarray,
+    object_depths_m: list[np.ndarray],
+    params: OcclusionParams,
+    origins_xy: list[tuple[int, int]] | None = None,
 ) -> np.ndarray:
     """visible_instances_against the scene depth (H, W) under ``params``."""
-    return visible_instances_against(occlusion_reference(scene_depth_m, params), object_depths_m)
+    return visible_instances_against(occlusion_reference(scene_depth_m, params), object_depths_m, origins_xy)
 
 
 def composite_depth(
-    scene_depth_m: np.ndarray, instances: np.ndarray, object_depths_m: list[np.ndarray]
+    scene_depth_m: np.ndarray,
+    instances: np.ndarray,
+    object_depths_m: list[np.ndarray],
+    origins_xy: list[tuple[int, int]] | None = None,
 ) -> np.ndarray:
-    """Scene depth (H, W) with each visible object pixel replaced by that object's depth."""
+    """Scene depth (H, W) with each visible object pixel replaced by that object's depth
+    (whole-image depths, or crops at ``origins_xy`` as in visible_instances_against)."""
     depth = scene_depth_m.copy()
     for index, object_depth in enumerate(object_depths_m):
-        mine = instances == index + 1
-        depth[mine] = object_depth[mine]
+        box = region(origins_xy[index] if origins_xy else (0, 0), object_depth.shape)
+        mine = instances[box] == index + 1
+        depth[box][mine] = object_depth[mine]
     return depth
 
 
 @dataclass(frozen=True, eq=False)
 class Layer:
-    """An object's appearance in image coordinates: straight RGB in [0, 1] (H, W, 3) and coverage (H, W)."""
+    """An object's appearance over part of the image: straight RGB in [0, 1] (h, w, 3) and
+    coverage (h, w), its top-left pixel at the image's pixel ``origin_xy`` (x, y), all of it
+    inside the image. The default origin with (H, W) arrays is a whole-image layer."""
 
     rgb: np.ndarray
     alpha: np.ndarray
+    origin_xy: tuple[int, int] = (0, 0)
+
+    @property
+    def box(self) -> tuple[slice, slice]:
+        """The image rows and columns the layer covers."""
+        return region(self.origin_xy, self.alpha.shape)
 
 
 class Blender(Protocol):
@@ -132,15 +169,18 @@ class Blender(Protocol):
 
 
 def _paste(
-    background_rgb: np.ndarray, layers: list[Layer], instances: np.ndarray, weight: np.ndarray
+    background_rgb: np.ndarray, layers: list[Layer], instances: np.ndarray, weight: np.ndarray | None = None
 ) -> np.ndarray:
-    """Float (H, W, 3) in [0, 1]: each layer over the background where it is visible, with
-    alpha = ``weight`` (H, W) times the layer's coverage; unchanged elsewhere."""
-    result = background_rgb.astype(np.float32) / 255.0
+    """Composite (H, W, 3) uint8: each layer over the background where it is visible, with
+    alpha = ``weight`` (H, W; default 1) times the layer's coverage; unchanged elsewhere.
+    Visible pixels are exclusive, so each is blended once, with the background."""
+    result = background_rgb.copy()
     for index, layer in enumerate(layers):
-        mine = instances == index + 1
-        alpha = (layer.alpha[mine] * weight[mine])[:, None]
-        result[mine] = alpha * layer.rgb[mine] + (1.0 - alpha) * result[mine]
+        box = layer.box
+        mine = instances[box] == index + 1
+        alpha = layer.alpha[mine] if weight is None else layer.alpha[mine] * weight[box][mine]
+        under = background_rgb[box][mine].astype(np.float32) / 255.0
+        result[box][mine] = _to_uint8(alpha[:, None] * layer.rgb[mine] + (1.0 - alpha[:, None]) * under)
     return result
 
 
@@ -161,8 +201,8 @@ class PasteBlender:
 
     def blend(self, background_rgb: np.ndarray, layers: list[Layer], instances: np.ndarray) -> np.ndarray:
         """Composite (H, W, 3) uint8 of ``layers`` over ``background_rgb`` (H, W, 3) uint8."""
-        opaque = [Layer(layer.rgb, np.ones_like(layer.alpha)) for layer in layers]
-        return _to_uint8(_paste(background_rgb, opaque, instances, np.ones(instances.shape, np.float32)))
+        opaque = [Layer(layer.rgb, np.ones_like(layer.alpha), layer.origin_xy) for layer in layers]
+        return _paste(background_rgb, opaque, instances)
 
 
 @dataclass(frozen=True)
@@ -179,7 +219,7 @@ class FeatherBlender:
 
     def blend(self, background_rgb: np.ndarray, layers: list[Layer], instances: np.ndarray) -> np.ndarray:
         """Composite (H, W, 3) uint8 of ``layers`` over ``background_rgb`` (H, W, 3) uint8."""
-        return _to_uint8(_paste(background_rgb, layers, instances, _inside_ramp(instances, self.feather_px)))
+        return _paste(background_rgb, layers, instances, _inside_ramp(instances, self.feather_px))
 
 
 @dataclass(frozen=True)
@@ -194,7 +234,7 @@ class GaussianBlender:
         visible = (instances > 0).astype(np.float32)
         blurred = cv2.GaussianBlur(visible, (0, 0), self.sigma_px, borderType=cv2.BORDER_REPLICATE)
         weight = blurred * visible  # about 0.5 on the outline, 1 a few sigmas inside
-        return _to_uint8(_paste(background_rgb, layers, instances, weight))
+        return _paste(background_rgb, layers, instances, weight)
 
 
 @dataclass(frozen=True)
@@ -208,7 +248,7 @@ class PoissonBlender:
         visible = instances > 0
         if not visible.any():
             return background_rgb.copy()
-        pasted = _to_uint8(_paste(background_rgb, layers, instances, np.ones(instances.shape, np.float32)))
+        pasted = _paste(background_rgb, layers, instances)
         pad = 2  # seamlessClone needs the mask clear of the image border
         source = cv2.copyMakeBorder(pasted, pad, pad, pad, pad, cv2.BORDER_REFLECT)
         target = cv2.copyMakeBorder(background_rgb, pad, pad, pad, pad, cv2.BORDER_REFLECT)
@@ -229,7 +269,7 @@ class LaplacianBlender:
 
     def blend(self, background_rgb: np.ndarray, layers: list[Layer], instances: np.ndarray) -> np.ndarray:
         """Composite (H, W, 3) uint8 of ``layers`` over ``background_rgb`` (H, W, 3) uint8."""
-        pasted = _paste(background_rgb, layers, instances, np.ones(instances.shape, np.float32))
+        pasted = _paste(background_rgb, layers, instances).astype(np.float32) / 255.0
         background = background_rgb.astype(np.float32) / 255.0
         weight = _inside_ramp(instances, self.feather_px).astype(np.float32)
         blended = _collapse(

@@ -34,10 +34,19 @@ from scene3d.errors import InputError, JobError
 from scene3d.io import catalog
 from scene3d.io.files import json_bytes, read_settings, write_bytes_atomic
 from scene3d.objects import ObjectAsset
-from scene3d.pipeline import Composite, CompositeParams, SceneGeometry, analyse_scene, make_composite
-from scene3d.placement import POSITIONS, PlacementParams, PlacementSpace, placement_space
+from scene3d.pipeline import (
+    Composite,
+    CompositeParams,
+    SceneGeometry,
+    ScenePreparation,
+    analyse_scene,
+    make_composite,
+    prepare_scene,
+)
+from scene3d.placement import POSITIONS, PlacementParams
 from scene3d.render import PyrenderRenderer, Renderer
 from scene3d.scene import Scene
+from scene3d.timing import stage
 from scene3d.writers.dataset import (
     FORMATS,
     DatasetSpec,
@@ -198,10 +207,10 @@ def expand_scenes(refs: tuple[str, ...], data: Path | None) -> tuple[str, ...]:
 
 
 @dataclass(frozen=True, eq=False)
-class _PreparedScene:
+class _UsableScene:
     scene: Scene
     geometry: SceneGeometry
-    space: PlacementSpace
+    preparation: ScenePreparation | None  # for the 3D compositor only
 
 
 @dataclass(frozen=True)
@@ -219,20 +228,23 @@ class _Worker:
         self.params = config.composite_params()
         self.assets: list[ObjectAsset] = catalog.load_objects(list(config.assets), data)
         self.renderer: Renderer | None = None
-        self.scenes: dict[str, _PreparedScene | _UnusableScene] = {}
+        self.scenes: dict[str, _UsableScene | _UnusableScene] = {}
         self.views: dict[str, ObjectView] = {}
 
-    def prepare(self, ref: str) -> _PreparedScene | _UnusableScene:
+    def prepare(self, ref: str) -> _UsableScene | _UnusableScene:
         """The analysed scene, or why it has nowhere to place objects."""
         if ref not in self.scenes:
             scene = catalog.load_scene(ref, self.data)
-            try:
-                geometry = analyse_scene(scene)
-            except InputError as error:
-                self.scenes[ref] = _UnusableScene(scene.scene_id, error.reason)
-            else:
-                space = placement_space(scene, geometry.targets, self.params.placement.clearance_m)
-                self.scenes[ref] = _PreparedScene(scene, geometry, space)
+            with stage("planes"):
+                try:
+                    geometry = analyse_scene(scene)
+                except InputError as error:
+                    self.scenes[ref] = _UnusableScene(scene.scene_id, error.reason)
+                else:
+                    preparation = (
+                        prepare_scene(scene, geometry, self.params) if self.config.method == "3d" else None
+                    )
+                    self.scenes[ref] = _UsableScene(scene, geometry, preparation)
         return self.scenes[ref]
 
     def spec(self, scene_ids: tuple[str, ...]) -> DatasetSpec:
@@ -241,7 +253,7 @@ class _Worker:
     def make_image(self, index: int, ref: str, scene_ids: tuple[str, ...]) -> EncodedImage:
         """Composite image ``index`` on scene ``ref``, encoded as the dataset's files."""
         prepared = self.prepare(ref)
-        assert isinstance(prepared, _PreparedScene), "only usable scenes get images"
+        assert isinstance(prepared, _UsableScene), "only usable scenes get images"
         if self.renderer is None:
             self.renderer = PyrenderRenderer()
         seed = [self.config.seed, index]
@@ -256,13 +268,14 @@ class _Worker:
                 self.renderer,
                 BLENDERS[self.config.blend](),
                 self.params,
-                prepared.space,
+                prepared.preparation,
             )
         else:
             composite = self.paste(prepared, rng)
-        return encode_image(index, composite, seed, self.spec(scene_ids))
+        with stage("encode"):
+            return encode_image(index, composite, seed, self.spec(scene_ids))
 
-    def paste(self, prepared: _PreparedScene, rng: np.random.Generator) -> Composite:
+    def paste(self, prepared: _UsableScene, rng: np.random.Generator) -> Composite:
         """A 2D baseline composite: objects drawn uniformly, pasted as the config's variant."""
         for asset in self.assets:
             if asset.name not in self.views:
@@ -408,7 +421,8 @@ def generate(
             total=config.images, initial=config.images - len(tasks), unit="image", disable=not show
         ) as bar:
             for encoded in runner.imap_unordered(_image_task, tasks):
-                done[encoded.index] = write_encoded(out, encoded)
+                with stage("write"):
+                    done[encoded.index] = write_encoded(out, encoded)
                 bar.update()
     except BaseException as error:
         runner.close(abort=True)

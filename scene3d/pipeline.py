@@ -11,12 +11,13 @@ import math
 from collections import Counter
 from dataclasses import dataclass, field
 
+import cv2
 import numpy as np
-import shapely
 
 from scene3d.annotate import Annotation, Silhouette, annotate, overlap_share, silhouette
 from scene3d.appearance import (
     SensorParams,
+    SensorProfile,
     ShadowParams,
     contact_shadow,
     match_colour,
@@ -57,6 +58,7 @@ from scene3d.placement import (
 )
 from scene3d.render import Lighting, Renderer
 from scene3d.scene import Scene
+from scene3d.timing import stage
 
 
 @dataclass(frozen=True, eq=False)
@@ -120,6 +122,30 @@ class CompositeParams:
 
 
 @dataclass(frozen=True, eq=False)
+class ScenePreparation:
+    """What every composite on one scene shares under one CompositeParams, computed once.
+
+    Attributes:
+        space: where objects may stand (over the geometry's target surfaces).
+        occlusion: the scene depth objects are z-tested against.
+        sensor: the background's blur and noise (None when sensor effects are off).
+    """
+
+    space: PlacementSpace
+    occlusion: OcclusionReference
+    sensor: SensorProfile | None
+
+
+def prepare_scene(scene: Scene, geometry: SceneGeometry, params: CompositeParams) -> ScenePreparation:
+    """The ScenePreparation of a scene under ``params``."""
+    return ScenePreparation(
+        placement_space(scene, geometry.targets, params.placement.clearance_m),
+        occlusion_reference(scene.depth_m, params.occlusion),
+        sensor_profile(scene.rgb) if params.sensor is not None else None,
+    )
+
+
+@dataclass(frozen=True, eq=False)
 class Composite:
     """One synthetic image and its ground truth.
 
@@ -147,12 +173,12 @@ class Composite:
 
 @dataclass(frozen=True, eq=False)
 class RenderedObject:
-    """A placement rendered alone, cropped to the image.
+    """A placement rendered alone, on the part of the image around it.
 
     Attributes:
         placement: what was rendered.
-        layer: its colour and coverage (H, W).
-        depth_m: float32 (H, W) z-depth, 0 where absent.
+        layer: its colour and coverage over a region of the image (see Layer).
+        depth_m: float32 (h, w) z-depth over the same region, 0 where absent.
         silhouette: its full projection, including any part beyond the image.
     """
 
@@ -162,32 +188,50 @@ class RenderedObject:
     silhouette: Silhouette
 
 
-def canvas_padding_px(intrinsics: Intrinsics, placement: Placement) -> int:
-    """Padding (pixels per side) that holds an object's whole projection on the canvas."""
+MIN_RENDER_CANVAS_PX = 128
+"""Render canvases are squares of this size times a power of two, so the few sizes in use
+keep their GL framebuffers (a new size costs more than the render)."""
+
+
+def render_window(intrinsics: Intrinsics, placement: Placement) -> tuple[int, int, int, int]:
+    """(x0, y0, width, height) in image pixels of a square canvas that holds an object's
+    whole projection with a 2-pixel margin (see MIN_RENDER_CANVAS_PX). The projection is
+    taken within the image's size beyond each border (an object reaching behind the
+    camera is cut there)."""
     vertices = placement.vertices_m
     uv = intrinsics.project(vertices[vertices[:, 2] > 1e-3])
-    overflow = max(
-        0.0,
-        -uv[:, 0].min(),
-        -uv[:, 1].min(),
-        uv[:, 0].max() - (intrinsics.width - 1),
-        uv[:, 1].max() - (intrinsics.height - 1),
-    )
-    return min(math.ceil(overflow) + 2, max(intrinsics.width, intrinsics.height))
+    size = np.array([intrinsics.width, intrinsics.height])
+    low = np.clip(np.floor(uv.min(axis=0)) - 2, -size, 2 * size - 1).astype(int)
+    high = np.clip(np.ceil(uv.max(axis=0)) + 2, low, 2 * size - 1).astype(int)
+    extent = int((high - low + 1).max())
+    side = MIN_RENDER_CANVAS_PX * 2 ** max(0, math.ceil(math.log2(extent / MIN_RENDER_CANVAS_PX)))
+    return int(low[0]), int(low[1]), side, side
 
 
 def render_object(
     intrinsics: Intrinsics, placement: Placement, renderer: Renderer, lighting: Lighting
 ) -> RenderedObject:
-    """A placement rendered alone on a canvas padded to hold all of it, then cropped."""
-    pad = canvas_padding_px(intrinsics, placement)
-    render = renderer.render(intrinsics.padded(pad), placement.asset, placement.pose, lighting)
-    crop = (slice(pad, pad + intrinsics.height), slice(pad, pad + intrinsics.width))
-    if render.mask.any():
-        whole = silhouette(render.mask, pad)
-    else:
-        whole = Silhouette(np.zeros((intrinsics.height, intrinsics.width), bool), 0, (0, 0, 0, 0))
-    return RenderedObject(placement, Layer(render.rgb[crop], render.alpha[crop]), render.depth_m[crop], whole)
+    """A placement rendered alone on a canvas around its projection (see render_window)."""
+    x0, y0, width, height = render_window(intrinsics, placement)
+    window = intrinsics.window(x0, y0, width, height)
+    render = renderer.render(window, placement.asset, placement.pose, lighting)
+    left, top = min(max(x0, 0), intrinsics.width), min(max(y0, 0), intrinsics.height)
+    right = max(left, min(x0 + width, intrinsics.width))
+    bottom = max(top, min(y0 + height, intrinsics.height))
+    inside = (slice(top - y0, bottom - y0), slice(left - x0, right - x0))
+    return RenderedObject(
+        placement,
+        Layer(render.rgb[inside], render.alpha[inside], (left, top)),
+        render.depth_m[inside],
+        silhouette(render.mask, (x0, y0), (intrinsics.height, intrinsics.width)),
+    )
+
+
+def _visible_instances(reference: OcclusionReference, objects: list[RenderedObject]) -> np.ndarray:
+    """The exclusive instance map (H, W) of rendered objects against the scene."""
+    return visible_instances_against(
+        reference, [o.depth_m for o in objects], [o.layer.origin_xy for o in objects]
+    )
 
 
 def _rejection(
@@ -199,7 +243,7 @@ def _rejection(
         overlap_share(candidate.silhouette.mask, o.silhouette.mask) > params.max_overlap for o in objects[:-1]
     ):
         return f"overlapping another object by more than {params.max_overlap:.0%}"
-    instances = visible_instances_against(reference, [o.depth_m for o in objects])
+    instances = _visible_instances(reference, objects)
     counts = np.bincount(instances.ravel(), minlength=len(objects) + 1)
     for index, rendered in enumerate(objects):
         total = rendered.silhouette.px_count_all
@@ -210,7 +254,7 @@ def _rejection(
 
 def _accepted_objects(
     scene: Scene,
-    space: PlacementSpace,
+    prepared: ScenePreparation,
     assets: list[ObjectAsset],
     count: int,
     rng: np.random.Generator,
@@ -218,11 +262,11 @@ def _accepted_objects(
     lighting: Lighting,
     params: CompositeParams,
     order: list[ObjectAsset] | None,
-    reference: OcclusionReference,
 ) -> tuple[list[RenderedObject], str | None]:
     """Objects placed and rendered one at a time, each kept only if the visibility and
     overlap rules still hold for all; and why fewer than ``count`` were kept, if so.
     Each object is drawn from ``assets``, or is the next of ``order`` if given."""
+    space = prepared.space
     if count > 0 and (not space.surfaces or not assets):
         return [], "no support surface" if not space.surfaces else "no objects to place"
     accepted: list[RenderedObject] = []
@@ -230,12 +274,15 @@ def _accepted_objects(
     while len(accepted) < count:
         placed = tuple(o.placement for o in accepted)
         asset = assets[int(rng.integers(len(assets)))] if order is None else order[len(accepted)]
-        placement = place_asset(space, asset, rng, params.placement, placed)
+        with stage("placement"):
+            placement = place_asset(space, asset, rng, params.placement, placed)
         if placement is None:
             reason = f"no free spot for {asset.name}"
         else:
-            candidate = render_object(scene.intrinsics, placement, renderer, lighting)
-            reason = _rejection([*accepted, candidate], reference, params)
+            with stage("render"):
+                candidate = render_object(scene.intrinsics, placement, renderer, lighting)
+            with stage("compose"):
+                reason = _rejection([*accepted, candidate], prepared.occlusion, params)
         if reason is None:
             accepted.append(candidate)
             continue
@@ -248,24 +295,28 @@ def _accepted_objects(
     return accepted, None
 
 
-def _shadow_light(
-    shape: tuple[int, int], space: PlacementSpace, objects: list[RenderedObject], params: ShadowParams
+def _shadowed(
+    background_rgb: np.ndarray, space: PlacementSpace, objects: list[RenderedObject], params: ShadowParams
 ) -> np.ndarray:
-    """Light factor (H, W) in (0, 1] of all objects' contact shadows on their surfaces."""
+    """The background (H, W, 3) uint8 darkened by all objects' contact shadows on their surfaces."""
+    shape = background_rgb.shape[:2]
     light = np.ones(shape, np.float32)
     for rendered in objects:
         placement = rendered.placement
         surface = space.surfaces[placement.surface_index]
-        footprint = shapely.MultiPoint(surface.to_plane_uv(placement.vertices_m)).convex_hull
+        uv = surface.to_plane_uv(placement.vertices_m).astype(np.float32)
         light *= contact_shadow(
             shape,
             space.pixel_indices[placement.surface_index],
             space.pixel_uv_m[placement.surface_index],
-            footprint,
+            cv2.convexHull(uv)[:, 0, :].astype(np.float64),
             params.falloff_m(placement.footprint_radius_m),
             params.strength,
         )
-    return light
+    shaded = light < 1.0
+    result = background_rgb.copy()
+    result[shaded] = np.clip(np.round(background_rgb[shaded] * light[shaded][:, None]), 0, 255)
+    return result
 
 
 def make_composite(
@@ -277,43 +328,43 @@ def make_composite(
     renderer: Renderer,
     blender: Blender = FeatherBlender(),
     params: CompositeParams = CompositeParams(),
-    space: PlacementSpace | None = None,
+    prepared: ScenePreparation | None = None,
     order: list[ObjectAsset] | None = None,
 ) -> Composite:
     """Place ``count`` objects on the scene's support surfaces and composite them.
 
-    ``space`` is the scene's placement space over ``geometry.targets`` (built here if not
-    given; pass it to reuse it across images). Objects are drawn uniformly from
-    ``assets``, or, with ``order`` (``count`` assets), are those in that order.
+    ``prepared`` is the scene's preparation under ``params`` (made here if not given;
+    pass it to reuse it across images). Objects are drawn uniformly from ``assets``,
+    or, with ``order`` (``count`` assets), are those in that order.
     """
-    if space is None:
-        space = placement_space(scene, geometry.targets, params.placement.clearance_m)
+    if prepared is None:
+        prepared = prepare_scene(scene, geometry, params)
     lighting = Lighting(key_direction=tuple(geometry.gravity.down), key_intensity=params.lighting_intensity)
-    reference = occlusion_reference(scene.depth_m, params.occlusion)
     objects, reason = _accepted_objects(
-        scene, space, assets, count, rng, renderer, lighting, params, order, reference
+        scene, prepared, assets, count, rng, renderer, lighting, params, order
     )
-    depths = [o.depth_m for o in objects]
-    instances = visible_instances_against(reference, depths)
-    light = _shadow_light(instances.shape, space, objects, params.shadows)
-    background = np.clip(np.round(scene.rgb * light[..., None]), 0, 255).astype(np.uint8)
-    layers = match_colour(background, [o.layer for o in objects], instances, params.colour_match)
-    if params.sensor is not None:
-        layers = match_sensor(layers, instances, sensor_profile(scene.rgb), rng, params.sensor)
-    placements = tuple(o.placement for o in objects)
-    annotations = annotate(
-        instances,
-        [o.silhouette for o in objects],
-        [(p.asset.name, p.asset.category) for p in placements],
-        [p.pose for p in placements],
-    )
-    return Composite(
-        scene.scene_id,
-        scene.intrinsics,
-        blender.blend(background, layers, instances),
-        instances,
-        composite_depth(scene.depth_m, instances, depths),
-        placements,
-        tuple(annotations),
-        reason,
-    )
+    with stage("compose"):
+        instances = _visible_instances(prepared.occlusion, objects)
+        background = _shadowed(scene.rgb, prepared.space, objects, params.shadows)
+        layers = match_colour(background, [o.layer for o in objects], instances, params.colour_match)
+        if params.sensor is not None:
+            layers = match_sensor(layers, instances, prepared.sensor, rng, params.sensor)
+        placements = tuple(o.placement for o in objects)
+        annotations = annotate(
+            instances,
+            [o.silhouette for o in objects],
+            [(p.asset.name, p.asset.category) for p in placements],
+            [p.pose for p in placements],
+        )
+        return Composite(
+            scene.scene_id,
+            scene.intrinsics,
+            blender.blend(background, layers, instances),
+            instances,
+            composite_depth(
+                scene.depth_m, instances, [o.depth_m for o in objects], [o.layer.origin_xy for o in objects]
+            ),
+            placements,
+            tuple(annotations),
+            reason,
+        )

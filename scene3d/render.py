@@ -84,10 +84,11 @@ def _look_along(direction: np.ndarray) -> np.ndarray:
 class PyrenderRenderer:
     """Offscreen OpenGL rendering through pyrender (EGL by default, software llvmpipe here).
 
-    One instance per process: the GL context and the uploaded meshes are reused.
-    Colour is 4x multisampled (anti-aliased alpha); depth and the silhouette come
-    from one sample per pixel, aligned to the pixel centre (see
-    ``PYRENDER_PRINCIPAL_SHIFT_PX``).
+    One instance per process: the GL context, one pyrender scene and every mesh
+    uploaded so far are kept; a render moves the camera, the lights and the asked-for
+    mesh and hides the others. Colour is 4x multisampled (anti-aliased alpha); depth
+    and the silhouette come from one sample per pixel, aligned to the pixel centre
+    (see ``PYRENDER_PRINCIPAL_SHIFT_PX``).
     """
 
     def __init__(self) -> None:
@@ -98,13 +99,23 @@ class PyrenderRenderer:
 
         self._pyrender = pyrender
         self._viewer: pyrender.OffscreenRenderer | None = None
-        self._meshes: dict[int, tuple[ObjectAsset, pyrender.Mesh]] = {}
+        self._scene = pyrender.Scene(bg_color=[0.0, 0.0, 0.0, 0.0])
+        self._camera = pyrender.IntrinsicsCamera(1.0, 1.0, 0.0, 0.0, znear=0.01, zfar=100.0)
+        self._scene.add(self._camera, pose=OPENCV_TO_OPENGL)
+        self._key_light = self._scene.add(pyrender.DirectionalLight())
+        self._head_light = self._scene.add(pyrender.DirectionalLight(), pose=np.eye(4))
+        self._nodes: dict[int, tuple[ObjectAsset, pyrender.Node]] = {}
 
-    def _mesh(self, asset: ObjectAsset):
-        entry = self._meshes.get(id(asset))
+    def _node(self, asset: ObjectAsset):
+        """The scene node of ``asset``'s mesh, added (hidden) on first use."""
+        entry = self._nodes.get(id(asset))
         if entry is None or entry[0] is not asset:
-            entry = (asset, self._pyrender.Mesh.from_trimesh(asset.mesh, smooth=True))
-            self._meshes[id(asset)] = entry
+            if entry is not None:
+                self._scene.remove_node(entry[1])
+            mesh = self._pyrender.Mesh.from_trimesh(asset.mesh, smooth=True)
+            mesh.is_visible = False
+            entry = (asset, self._scene.add(mesh))
+            self._nodes[id(asset)] = entry
         return entry[1]
 
     def _canvas(self, width: int, height: int):
@@ -118,19 +129,23 @@ class PyrenderRenderer:
         self, intrinsics: Intrinsics, asset: ObjectAsset, pose: np.ndarray, lighting: Lighting
     ) -> ObjectRender:
         """Render ``asset`` at camera-from-object ``pose`` (4x4, metres, OpenCV frame)."""
-        pr = self._pyrender
         k = intrinsics
-        scene = pr.Scene(bg_color=[0.0, 0.0, 0.0, 0.0], ambient_light=[lighting.ambient] * 3)
         shift_u, shift_v = PYRENDER_PRINCIPAL_SHIFT_PX
-        camera = pr.IntrinsicsCamera(k.fx, k.fy, k.cx + shift_u, k.cy + shift_v, znear=0.01, zfar=100.0)
-        scene.add(camera, pose=OPENCV_TO_OPENGL)
-        scene.add(
-            pr.DirectionalLight(intensity=lighting.key_intensity),
-            pose=_look_along(np.array(lighting.key_direction)),
-        )
-        scene.add(pr.DirectionalLight(intensity=lighting.head_intensity), pose=np.eye(4))
-        scene.add(self._mesh(asset), pose=np.asarray(pose, dtype=np.float64))
-        color, depth = self._canvas(k.width, k.height).render(scene, flags=pr.RenderFlags.RGBA)
+        camera = self._camera
+        camera.fx, camera.fy, camera.cx, camera.cy = k.fx, k.fy, k.cx + shift_u, k.cy + shift_v
+        self._scene.ambient_light = np.full(3, lighting.ambient)
+        self._key_light.light.intensity = lighting.key_intensity
+        self._scene.set_pose(self._key_light, _look_along(np.array(lighting.key_direction)))
+        self._head_light.light.intensity = lighting.head_intensity
+        node = self._node(asset)
+        self._scene.set_pose(node, np.asarray(pose, dtype=np.float64))
+        node.mesh.is_visible = True
+        try:
+            color, depth = self._canvas(k.width, k.height).render(
+                self._scene, flags=self._pyrender.RenderFlags.RGBA
+            )
+        finally:
+            node.mesh.is_visible = False
         alpha = color[..., 3].astype(np.float32) / 255.0
         rgb = np.divide(
             color[..., :3].astype(np.float32) / 255.0,
@@ -161,4 +176,6 @@ class PyrenderRenderer:
         else:
             platform.delete_context()
         self._viewer = None
-        self._meshes.clear()
+        for _, node in self._nodes.values():
+            self._scene.remove_node(node)
+        self._nodes.clear()

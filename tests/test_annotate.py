@@ -1,9 +1,10 @@
 import numpy as np
 from hypothesis import given
+from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 from pycocotools import mask as mask_utils
 
-from scene3d.annotate import annotate, silhouette, tight_box, visibility_fraction
+from scene3d.annotate import annotate, paste_window, silhouette, tight_box, visibility_fraction
 from scene3d.writers.coco import MIN_VISIB_FRACT, coco_annotation, encode_rle
 
 
@@ -22,7 +23,9 @@ def test_amodal_box_counts_the_off_image_part() -> None:
     instances[1:3, 0:2] = 1
     amodal = np.zeros((4 + 4, 6 + 4), bool)  # padded by 2 pixels per side
     amodal[3:5, 0:4] = True  # image columns -2..1: half of it is off the image
-    (annotation,) = annotate(instances, [silhouette(amodal, 2)], [("can_0", "can")], [np.eye(4)])
+    (annotation,) = annotate(
+        instances, [silhouette(amodal, (-2, -2), (4, 6))], [("can_0", "can")], [np.eye(4)]
+    )
     assert annotation.bbox_xywh == (0, 1, 2, 2)
     assert annotation.amodal_bbox_xywh == (-2, 1, 4, 2)
     assert annotation.px_count_all == 8
@@ -34,7 +37,7 @@ def test_amodal_box_counts_the_off_image_part() -> None:
 def test_fully_hidden_objects_get_no_annotation() -> None:
     instances = np.zeros((4, 6), np.int32)
     amodal = np.ones((4, 6), bool)
-    assert annotate(instances, [silhouette(amodal, 0)], [("can_0", "can")], [np.eye(4)]) == []
+    assert annotate(instances, [silhouette(amodal, (0, 0), (4, 6))], [("can_0", "can")], [np.eye(4)]) == []
     assert visibility_fraction(0, 0) == 0.0
 
 
@@ -47,9 +50,25 @@ def test_barely_visible_objects_are_flagged_ignore_in_coco() -> None:
     amodal_full[5:9, 5:9] = True
     names = [("a", "thing"), ("b", "thing")]
     hidden, seen = annotate(
-        instances, [silhouette(amodal_small, 0), silhouette(amodal_full, 0)], names, [np.eye(4)] * 2
+        instances,
+        [silhouette(amodal_small, (0, 0), (10, 10)), silhouette(amodal_full, (0, 0), (10, 10))],
+        names,
+        [np.eye(4)] * 2,
     )
     low = coco_annotation(hidden, 1, 0, 1, MIN_VISIB_FRACT)
     high = coco_annotation(seen, 2, 0, 1, MIN_VISIB_FRACT)
     assert (low["ignore"], low["iscrowd"], low["visib_fract"]) == (True, 1, 0.04)
     assert (high["ignore"], high["iscrowd"], high["truncation"]) == (False, 0, 0.0)
+
+
+@given(
+    hnp.arrays(np.int16, st.tuples(st.integers(1, 9), st.integers(1, 9))),
+    st.integers(-12, 12),
+    st.integers(-12, 12),
+)
+def test_paste_window_is_a_crop_of_the_canvas_placed_on_a_large_sheet(
+    canvas: np.ndarray, x0: int, y0: int
+) -> None:
+    sheet = np.zeros((40, 40), canvas.dtype)  # image pixel (0, 0) at sheet pixel (15, 15)
+    sheet[15 + y0 : 15 + y0 + canvas.shape[0], 15 + x0 : 15 + x0 + canvas.shape[1]] = canvas
+    np.testing.assert_array_equal(paste_window(canvas, (x0, y0), (5, 7)), sheet[15:20, 15:22])

@@ -6,11 +6,15 @@ import cv2
 import numpy as np
 import pytest
 import shapely
+from hypothesis import given
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
 
 from scene3d.appearance import (
     SensorParams,
     ShadowParams,
     contact_shadow,
+    distance_to_convex_polygon,
     estimate_blur_sigma_px,
     estimate_noise_sigma,
     gray,
@@ -43,7 +47,7 @@ def test_contact_shadow_is_darkest_under_the_footprint_and_fades_with_distance()
     rows, cols = np.divmod(indices, shape[1])
     uv = np.stack([cols * 0.01, rows * 0.01], axis=1)  # 1 cm per pixel
     surface = indices[rows >= 10]  # the top 10 rows are not on the surface
-    footprint = shapely.Point(0.3, 0.3).buffer(0.05, 64)
+    footprint = np.array(shapely.Point(0.3, 0.3).buffer(0.05, 64).exterior.coords)[:-1]
     light = contact_shadow(shape, surface, uv[surface], footprint, 0.02, 0.5)
     assert light[30, 30] == pytest.approx(0.5)  # under the footprint: full strength
     # 3 cm outside the 5 cm disc: 1 - 0.5 exp(-0.5 (3 / 2)^2)
@@ -109,3 +113,16 @@ def test_sensor_matching_gives_objects_the_background_blur_and_noise() -> None:
     outside[40:120, 40:120] = False
     np.testing.assert_array_equal(matched.rgb[outside], blurred_only.rgb[outside])
     assert not np.array_equal(matched.rgb[inside], blurred_only.rgb[inside])
+
+
+@given(
+    hnp.arrays(np.float64, (7, 2), elements=st.floats(-1, 1)),
+    hnp.arrays(np.float64, (30, 2), elements=st.floats(-2, 2)),
+)
+def test_distance_to_a_convex_polygon_agrees_with_shapely(corners: np.ndarray, points: np.ndarray) -> None:
+    hull = shapely.MultiPoint(corners).convex_hull
+    outline = (
+        np.array(hull.exterior.coords)[:-1] if isinstance(hull, shapely.Polygon) else np.array(hull.coords)
+    )
+    expected = shapely.distance(hull, shapely.points(points))
+    np.testing.assert_allclose(distance_to_convex_polygon(points, outline), expected, atol=1e-9)

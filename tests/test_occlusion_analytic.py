@@ -29,7 +29,9 @@ def test_can_behind_the_table_edge_is_partly_hidden(renderer) -> None:
     pose = upright_at((0.05, 0.3, 0.9))
     placement = Placement(can, pose, 0, np.zeros(2), 0.0, can.footprint_radius_m, can.height_m)
     rendered = render_object(NYU, placement, renderer, Lighting())
-    instances = visible_instances(scene.depth_m, [rendered.depth_m], OcclusionParams())
+    instances = visible_instances(
+        scene.depth_m, [rendered.depth_m], OcclusionParams(), [rendered.layer.origin_xy]
+    )
     ours = (instances == 1).sum() / rendered.silhouette.px_count_all
 
     # independent: the first surface hit along each pixel ray, with and without the scene
