@@ -77,19 +77,37 @@ class ShadowParams:
 def distance_to_convex_polygon(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
     """Distance (N,) of points (N, 2) to a convex polygon given by its vertices in order
     (M, 2), 0 inside it; M < 3 (a segment or a point) works too."""
-    start = polygon
-    end = np.roll(polygon, -1, axis=0)
-    edge = end - start
-    length2 = np.maximum((edge**2).sum(axis=1), 1e-30)
-    offset = points[:, None, :] - start[None, :, :]
-    t = np.clip((offset * edge[None]).sum(axis=2) / length2[None], 0.0, 1.0)
-    nearest = offset - t[..., None] * edge[None]
-    distance = np.sqrt((nearest**2).sum(axis=2)).min(axis=1)
+    px, py = points[:, 0:1], points[:, 1:2]
+    ax, ay = polygon[:, 0], polygon[:, 1]
+    ex, ey = np.roll(ax, -1) - ax, np.roll(ay, -1) - ay
+    ox, oy = px - ax, py - ay  # (N, M): from each edge's start to each point
+    t = np.clip((ox * ex + oy * ey) / np.maximum(ex * ex + ey * ey, 1e-30), 0.0, 1.0)
+    dx, dy = ox - t * ex, oy - t * ey
+    distance = np.sqrt((dx * dx + dy * dy).min(axis=1))
     if len(polygon) >= 3:
-        cross = edge[None, :, 0] * offset[..., 1] - edge[None, :, 1] * offset[..., 0]
+        cross = ex * oy - ey * ox
         inside = np.all(cross >= 0, axis=1) | np.all(cross <= 0, axis=1)
         distance[inside] = 0.0
     return distance
+
+
+def shadow_factors(
+    pixel_uv_m: np.ndarray, footprint_uv_m: np.ndarray, falloff_m: float, strength: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """One object's contact shadow on a surface's pixels: which of them it darkens (indices
+    into ``pixel_uv_m``) and their light factors in [1 - strength, 1) (float32).
+
+    ``pixel_uv_m`` (N, 2) are the surface pixels' plane coordinates; ``footprint_uv_m``
+    (M, 2) is the convex outline of the object seen from above, in the same coordinates.
+    The shadow reaches three fall-off lengths beyond the outline.
+    """
+    if strength <= 0 or len(pixel_uv_m) == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.float32)
+    low = footprint_uv_m.min(axis=0) - 3.0 * falloff_m
+    high = footprint_uv_m.max(axis=0) + 3.0 * falloff_m
+    near = np.flatnonzero(np.all((pixel_uv_m >= low) & (pixel_uv_m <= high), axis=1))
+    distance = distance_to_convex_polygon(pixel_uv_m[near], footprint_uv_m)
+    return near, (1.0 - strength * np.exp(-0.5 * (distance / falloff_m) ** 2)).astype(np.float32)
 
 
 def contact_shadow(
@@ -100,20 +118,12 @@ def contact_shadow(
     falloff_m: float,
     strength: float,
 ) -> np.ndarray:
-    """Light factor (H, W) float32 in [1 - strength, 1] of one object's shadow on one surface.
-
-    ``pixel_indices`` (N,) are the surface's flat image indices and ``pixel_uv_m`` (N, 2)
-    their plane coordinates; ``footprint_uv_m`` (M, 2) is the convex outline of the object
-    seen from above, in the same plane coordinates. Pixels off the surface keep factor 1.
-    """
+    """Light factor (H, W) float32 in [1 - strength, 1] of one object's shadow on one surface
+    (see shadow_factors); ``pixel_indices`` (N,) are the surface pixels' flat image indices.
+    Pixels off the surface keep factor 1."""
     light = np.ones(shape[0] * shape[1], np.float32)
-    if strength <= 0 or len(pixel_indices) == 0:
-        return light.reshape(shape)
-    low = footprint_uv_m.min(axis=0) - 3.0 * falloff_m
-    high = footprint_uv_m.max(axis=0) + 3.0 * falloff_m
-    near = np.flatnonzero(np.all((pixel_uv_m >= low) & (pixel_uv_m <= high), axis=1))
-    distance = distance_to_convex_polygon(pixel_uv_m[near], footprint_uv_m)
-    light[pixel_indices[near]] = 1.0 - strength * np.exp(-0.5 * (distance / falloff_m) ** 2)
+    near, factor = shadow_factors(pixel_uv_m, footprint_uv_m, falloff_m, strength)
+    light[pixel_indices[near]] = factor
     return light.reshape(shape)
 
 

@@ -227,6 +227,9 @@ class _Worker:
         self.data = data
         self.params = config.composite_params()
         self.assets: list[ObjectAsset] = catalog.load_objects(list(config.assets), data)
+        if config.method == "3d":
+            for asset in self.assets:  # the stable poses, once per worker before the first image
+                asset.resting_poses  # noqa: B018
         self.renderer: Renderer | None = None
         self.scenes: dict[str, _UsableScene | _UnusableScene] = {}
         self.views: dict[str, ObjectView] = {}

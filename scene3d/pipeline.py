@@ -19,10 +19,10 @@ from scene3d.appearance import (
     SensorParams,
     SensorProfile,
     ShadowParams,
-    contact_shadow,
     match_colour,
     match_sensor,
     sensor_profile,
+    shadow_factors,
 )
 from scene3d.camera import Intrinsics
 from scene3d.compose import (
@@ -244,10 +244,10 @@ def _rejection(
     ):
         return f"overlapping another object by more than {params.max_overlap:.0%}"
     instances = _visible_instances(reference, objects)
-    counts = np.bincount(instances.ravel(), minlength=len(objects) + 1)
     for index, rendered in enumerate(objects):
         total = rendered.silhouette.px_count_all
-        if total == 0 or counts[index + 1] < params.min_visib_fract * total:
+        visible = np.count_nonzero(instances[rendered.layer.box] == index + 1)
+        if total == 0 or visible < params.min_visib_fract * total:
             return f"under {params.min_visib_fract:.0%} visible"
     return None
 
@@ -295,27 +295,35 @@ def _accepted_objects(
     return accepted, None
 
 
+FOOTPRINT_OUTLINE_TOLERANCE_M = 0.002
+"""Footprint outlines for contact shadows are simplified to this many metres."""
+
+
+def _outline(hull: np.ndarray, tolerance_m: float) -> np.ndarray:
+    """Vertices (M, 2) float64 of a cv2 convex hull (M0, 1, 2) simplified to ``tolerance_m``."""
+    return cv2.approxPolyDP(hull, tolerance_m, closed=True)[:, 0, :].astype(np.float64)
+
+
 def _shadowed(
     background_rgb: np.ndarray, space: PlacementSpace, objects: list[RenderedObject], params: ShadowParams
 ) -> np.ndarray:
     """The background (H, W, 3) uint8 darkened by all objects' contact shadows on their surfaces."""
-    shape = background_rgb.shape[:2]
-    light = np.ones(shape, np.float32)
+    light = np.ones(background_rgb.shape[0] * background_rgb.shape[1], np.float32)
     for rendered in objects:
         placement = rendered.placement
-        surface = space.surfaces[placement.surface_index]
-        uv = surface.to_plane_uv(placement.vertices_m).astype(np.float32)
-        light *= contact_shadow(
-            shape,
-            space.pixel_indices[placement.surface_index],
-            space.pixel_uv_m[placement.surface_index],
-            cv2.convexHull(uv)[:, 0, :].astype(np.float64),
+        index = placement.surface_index
+        uv = space.surfaces[index].to_plane_uv(placement.vertices_m).astype(np.float32)
+        near, factor = shadow_factors(
+            space.pixel_uv_m[index],
+            _outline(cv2.convexHull(uv), FOOTPRINT_OUTLINE_TOLERANCE_M),
             params.falloff_m(placement.footprint_radius_m),
             params.strength,
         )
-    shaded = light < 1.0
+        light[space.pixel_indices[index][near]] *= factor
+    shaded = np.flatnonzero(light < 1.0)
     result = background_rgb.copy()
-    result[shaded] = np.clip(np.round(background_rgb[shaded] * light[shaded][:, None]), 0, 255)
+    flat = result.reshape(-1, 3)
+    flat[shaded] = np.clip(np.round(flat[shaded] * light[shaded, None]), 0, 255)
     return result
 
 

@@ -9,6 +9,7 @@ footprint is the disc of the asset's ``footprint_radius_m`` around the base cent
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -184,20 +185,20 @@ class PlacementSpace:
     hull: tuple[Polygon, ...]
     evidence: tuple[_PlaneEvidence, ...]
 
-    @property
+    @functools.cached_property
     def pixel_offsets(self) -> np.ndarray:
         """Cumulative pixel counts (len(surfaces) + 1,) for drawing one pixel over all surfaces."""
         return np.cumsum([0] + [len(p) for p in self.pixel_indices])
 
-    @property
-    def hull_areas_m2(self) -> np.ndarray:
-        """Area (len(surfaces),) of each plane's hull, given to the plane's first surface only."""
-        return np.array(
-            [
-                h.area if g[0] == i else 0.0
-                for i, (h, g) in enumerate(zip(self.hull, self.same_plane, strict=True))
-            ]
-        )
+    @functools.cached_property
+    def hull_area_cumulative(self) -> np.ndarray:
+        """Cumulative sums (len(surfaces),) of each plane's hull area (m^2), given to the plane's
+        first surface only, for drawing a plane by its area."""
+        areas = [
+            h.area if g[0] == i else 0.0
+            for i, (h, g) in enumerate(zip(self.hull, self.same_plane, strict=True))
+        ]
+        return np.cumsum(areas)
 
     def support(self, index: int, points_uv_m: np.ndarray, gap_m: float) -> str | None:
         """How plane points (N, 2) are supported on surface ``index``'s plane: "seen" (all on
@@ -248,6 +249,7 @@ def placement_space(
         shapely.prepare(outline)
         outlines.append(outline)
         hulls.append(outline.convex_hull)
+        shapely.prepare(hulls[-1])
         evidence.append(_plane_evidence(rays, points, surface, hulls[-1], clearance_m))
     return PlacementSpace(
         tuple(surfaces),
@@ -268,8 +270,9 @@ def _draw_position(space: PlacementSpace, rng: np.random.Generator, positions: s
         draw = int(rng.integers(offsets[-1]))
         index = int(np.searchsorted(offsets, draw, side="right") - 1)
         return index, space.pixel_uv_m[index][draw - offsets[index]]
-    areas = space.hull_areas_m2
-    index = int(rng.choice(len(areas), p=areas / areas.sum()))
+    cumulative = space.hull_area_cumulative
+    index = int(np.searchsorted(cumulative, rng.random() * cumulative[-1], side="right"))
+    index = min(index, len(cumulative) - 1)
     hull = space.hull[index]
     low, high = np.array(hull.bounds[:2]), np.array(hull.bounds[2:])
     while True:
@@ -278,16 +281,24 @@ def _draw_position(space: PlacementSpace, rng: np.random.Generator, positions: s
             return index, uv
 
 
-def _disc_points(centre_uv_m: np.ndarray, radius_m: float) -> np.ndarray:
-    """The centre and two rings (8 and 16 points) of a disc, plane coordinates (25, 2)."""
+def _unit_disc_pattern() -> np.ndarray:
+    """The centre and two rings (8 points at half radius, 16 at the rim) of a unit disc (25, 2)."""
     rings = [
-        fraction * radius_m * np.stack([np.cos(a), np.sin(a)], axis=1)
+        fraction * np.stack([np.cos(a), np.sin(a)], axis=1)
         for fraction, a in (
             (0.5, np.linspace(0, 2 * np.pi, 8, endpoint=False)),
             (1.0, np.linspace(0, 2 * np.pi, 16, endpoint=False)),
         )
     ]
-    return centre_uv_m + np.concatenate([np.zeros((1, 2)), *rings])
+    return np.concatenate([np.zeros((1, 2)), *rings])
+
+
+_UNIT_DISC = _unit_disc_pattern()
+
+
+def _disc_points(centre_uv_m: np.ndarray, radius_m: float) -> np.ndarray:
+    """The centre and two rings (8 and 16 points) of a disc, plane coordinates (25, 2)."""
+    return centre_uv_m + radius_m * _UNIT_DISC
 
 
 def _choose_rest(asset: ObjectAsset, rng: np.random.Generator, upright_probability: float) -> RestingPose:

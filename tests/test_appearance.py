@@ -115,9 +115,12 @@ def test_sensor_matching_gives_objects_the_background_blur_and_noise() -> None:
     assert not np.array_equal(matched.rgb[inside], blurred_only.rgb[inside])
 
 
+CENTIMETRES = st.integers(-200, 200).map(lambda v: v / 100)  # shapely itself fails on subnormals
+
+
 @given(
-    hnp.arrays(np.float64, (7, 2), elements=st.floats(-1, 1)),
-    hnp.arrays(np.float64, (30, 2), elements=st.floats(-2, 2)),
+    hnp.arrays(np.float64, (7, 2), elements=CENTIMETRES.filter(lambda v: abs(v) <= 1)),
+    hnp.arrays(np.float64, (30, 2), elements=CENTIMETRES),
 )
 def test_distance_to_a_convex_polygon_agrees_with_shapely(corners: np.ndarray, points: np.ndarray) -> None:
     hull = shapely.MultiPoint(corners).convex_hull

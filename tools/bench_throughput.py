@@ -2,7 +2,7 @@
 and 2 workers, with peak memory per worker. Everything is measured in one run of this script, so
 the printed ratios compare like with like on a shared, noisy machine.
 
-    .venv/bin/python tools/bench_throughput.py [--images 80] [--out out/bench_throughput]
+    .venv/bin/python tools/bench_throughput.py [--images 200] [--out out/bench_throughput]
 
 Each configuration is one `scene3d generate` job (the built-in 640x480 rooms, five objects, 4 per
 image, default settings: feathered blending, COCO, previews) run in a fresh process, so its peak
@@ -107,12 +107,6 @@ def report(results: dict, images: int) -> str:
     for stage in STAGES[1:]:
         row(f"{stage}, ms per image", {m: one[m]["stage_ms_per_image"][stage] for m in METHODS}, "{:.1f}")
     row(
-        "other (driver, hand-over), ms per image",
-        {m: 1000.0 / one[m]["rate_per_s"] - sum(one[m]["stage_ms_per_image"].values()) for m in METHODS},
-        "{:.1f}",
-        with_ratio=False,
-    )
-    row(
         "planes: scene analyses (per worker run)",
         {m: one[m]["planes"]["calls"] for m in METHODS},
         "{:d}",
@@ -142,7 +136,7 @@ def report(results: dict, images: int) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--images", type=int, default=80, help="images per configuration")
+    parser.add_argument("--images", type=int, default=200, help="images per configuration")
     parser.add_argument("--out", type=Path, default=Path("out/bench_throughput"))
     parser.add_argument("--job", help=argparse.SUPPRESS)  # internal: run one configuration, print JSON
     args = parser.parse_args()
