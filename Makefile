@@ -43,7 +43,7 @@ setup: system-deps $(BIN)/.installed
 
 demo: setup
 	$(BIN)/scene3d place --scene demo_kitchen_0001 --objects 6 --assets soda_can,mug,cereal_box,bowl,bottle --images 2 --seed 31 --out $(OUT) --overwrite
-	@echo "open $(OUT)/previews/000000.png and $(OUT)/compare/report.html to look at the result"
+	@echo "open $(OUT)/previews/000000.jpg and $(OUT)/compare/report.html to look at the result"
 
 lint: setup
 	$(BIN)/ruff check scene3d tests tools

@@ -277,7 +277,7 @@ def report_html(summary: dict, metrics: list[MethodMetrics]) -> str:
     rows = []
     for index in range(min(summary["images"], 2)):
         tiles = "".join(
-            f'<figure><img src="{html.escape(m)}/previews/{index:06d}.png" width="{_PREVIEW_W}" '
+            f'<figure><img src="{html.escape(m)}/previews/{index:06d}.jpg" width="{_PREVIEW_W}" '
             f'height="{_PREVIEW_H}"><figcaption>{html.escape(m)}, image {index}</figcaption></figure>'
             for m in methods
         )

@@ -13,6 +13,7 @@ finish in, or on interruptions.
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import fnmatch
 import json
@@ -219,6 +220,10 @@ class _UnusableScene:
     reason: str
 
 
+SCENES_KEPT = 4
+"""Analysed scenes a worker keeps: memory stays flat over any number of scenes."""
+
+
 class _Worker:
     """What one process keeps between images: the assets, its renderer, analysed scenes."""
 
@@ -231,24 +236,30 @@ class _Worker:
             for asset in self.assets:  # the stable poses, once per worker before the first image
                 asset.resting_poses  # noqa: B018
         self.renderer: Renderer | None = None
-        self.scenes: dict[str, _UsableScene | _UnusableScene] = {}
+        self.scenes: collections.OrderedDict[str, _UsableScene | _UnusableScene] = collections.OrderedDict()
         self.views: dict[str, ObjectView] = {}
 
     def prepare(self, ref: str) -> _UsableScene | _UnusableScene:
-        """The analysed scene, or why it has nowhere to place objects."""
-        if ref not in self.scenes:
-            scene = catalog.load_scene(ref, self.data)
-            with stage("planes"):
-                try:
-                    geometry = analyse_scene(scene)
-                except InputError as error:
-                    self.scenes[ref] = _UnusableScene(scene.scene_id, error.reason)
-                else:
-                    preparation = (
-                        prepare_scene(scene, geometry, self.params) if self.config.method == "3d" else None
-                    )
-                    self.scenes[ref] = _UsableScene(scene, geometry, preparation)
-        return self.scenes[ref]
+        """The analysed scene, or why it has nowhere to place objects. The last
+        SCENES_KEPT analysed scenes are kept (images come grouped by scene)."""
+        if ref in self.scenes:
+            self.scenes.move_to_end(ref)
+            return self.scenes[ref]
+        scene = catalog.load_scene(ref, self.data)
+        with stage("planes"):
+            try:
+                geometry = analyse_scene(scene)
+            except InputError as error:
+                prepared = _UnusableScene(scene.scene_id, error.reason)
+            else:
+                preparation = (
+                    prepare_scene(scene, geometry, self.params) if self.config.method == "3d" else None
+                )
+                prepared = _UsableScene(scene, geometry, preparation)
+        self.scenes[ref] = prepared
+        while len(self.scenes) > SCENES_KEPT:
+            self.scenes.popitem(last=False)
+        return prepared
 
     def spec(self, scene_ids: tuple[str, ...]) -> DatasetSpec:
         return DatasetSpec.for_assets(self.assets, scene_ids, self.config.formats, self.config.previews)
@@ -418,7 +429,10 @@ def generate(
         scene_ids = tuple(scene_id for scene_id, _ in checks)
         _prepare_output(out, config, resume, overwrite)
         done = read_records(out, config.images)
-        tasks = [(i, usable[i % len(usable)], scene_ids) for i in range(config.images) if done[i] is None]
+        # grouped by scene, so each worker analyses a scene once per group (the bytes do not
+        # depend on the order)
+        order = sorted(range(config.images), key=lambda i: (i % len(usable), i))
+        tasks = [(i, usable[i % len(usable)], scene_ids) for i in order if done[i] is None]
         show = sys.stderr.isatty() if progress is None else progress
         with tqdm(
             total=config.images, initial=config.images - len(tasks), unit="image", disable=not show

@@ -42,8 +42,8 @@ def demo_out(tmp_path_factory) -> Path:
 
 
 def test_place_writes_a_dataset_pycocotools_reads(demo_out: Path) -> None:
-    for sub in ("images", "instances", "depth", "previews"):
-        assert sorted(p.name for p in (demo_out / sub).iterdir()) == ["000000.png", "000001.png"]
+    for sub, suffix in (("images", "png"), ("instances", "png"), ("depth", "png"), ("previews", "jpg")):
+        assert sorted(p.name for p in (demo_out / sub).iterdir()) == [f"000000.{suffix}", f"000001.{suffix}"]
     coco = COCO(str(demo_out / "coco.json"))
     assert [c["name"] for c in coco.loadCats(coco.getCatIds())] == ["can"]
     assert len(coco.getAnnIds()) >= 8

@@ -58,7 +58,7 @@ def test_every_method_writes_a_dataset_with_the_same_objects(report: Path) -> No
     for method in ("3D", "RP-SI-RS", "SP-BL-SS"):
         coco = json.loads((report / method / "coco.json").read_text())
         assert len(coco["images"]) == 3
-        assert (report / method / "previews" / "000000.png").is_file()
+        assert (report / method / "previews" / "000000.jpg").is_file()
     # the same objects, in the same order, in every method's image 0
     placed = {
         method: [json.loads((report / method / "records" / "000000.json").read_text())["objects_placed"]]
@@ -84,7 +84,7 @@ def test_the_report_renders_in_headless_chromium(report: Path, tmp_path: Path) -
     # the first tiles are the three methods' image 0 previews, 320 x 240 from the top-left corner
     for column, method in enumerate(("3D", "RP-SI-RS", "SP-BL-SS")):
         tile = page[0:240, 320 * column : 320 * (column + 1)].astype(float)
-        preview = cv2.resize(cv2.imread(str(report / method / "previews" / "000000.png")), (320, 240))
+        preview = cv2.resize(cv2.imread(str(report / method / "previews" / "000000.jpg")), (320, 240))
         assert np.abs(tile - preview).mean() < 12, f"{method}'s preview is not where the report puts it"
     # below them the table and charts: dark text and the charts' red and green bars
     lower = page[500:, :]

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing
 import os
 import platform
 import resource
@@ -26,6 +27,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+import numpy as np
 
 from scene3d.generate import JobConfig, generate
 from scene3d.timing import STAGES, recording
@@ -67,6 +70,30 @@ def run_job(method: str, workers: int, images: int) -> dict:
     }
 
 
+def _busy_work(_: int) -> float:
+    """A fixed amount of CPU work (numpy and Python, like a composite); its seconds."""
+    started = time.perf_counter()
+    rng = np.random.default_rng(0)
+    for _ in range(40):
+        image = rng.random((480, 640, 3), dtype=np.float32)
+        sum(float(row.mean()) for row in np.sort(image, axis=1)[::8])
+    return time.perf_counter() - started
+
+
+def machine_scaling() -> float:
+    """How much faster two processes do the same fixed work than one: what this machine
+    allows a 2-worker job at best (1 worker, then 2, each doing 8 tasks)."""
+    context = multiprocessing.get_context("spawn")
+    rates = []
+    for workers in WORKERS:
+        with context.Pool(workers) as pool:
+            pool.map(_busy_work, range(workers))  # start-up and imports
+            started = time.perf_counter()
+            pool.map(_busy_work, range(8), chunksize=1)
+            rates.append(8 / (time.perf_counter() - started))
+    return rates[1] / rates[0]
+
+
 def machine() -> str:
     """The CPU, its core count and the software renderer, in words."""
     model = "unknown CPU"
@@ -82,7 +109,7 @@ def ratio_line(name: str, value: float, target: float, unit: str = "x") -> str:
     return f"- {name}: {value:.2f}{unit} (target >= {target:g}{unit}): {verdict}"
 
 
-def report(results: dict, images: int) -> str:
+def report(results: dict, images: int, scaling: float) -> str:
     """The results as a Markdown table and the targets with their verdicts."""
     one = {m: results[f"{m}-1"] for m in METHODS}
     two = {m: results[f"{m}-2"] for m in METHODS}
@@ -127,7 +154,8 @@ def report(results: dict, images: int) -> str:
         "Targets:",
         ratio_line("3D / SP-BL-SS, 1 worker", per_core / one["SP-BL-SS"]["rate_per_s"], 0.8),
         ratio_line("3D composites per second on one core (feathered)", per_core, 15.0, "/s"),
-        ratio_line("3D, 2 workers / 1 worker", two["3D"]["rate_per_s"] / per_core, 1.8),
+        ratio_line("3D, 2 workers / 1 worker", two["3D"]["rate_per_s"] / per_core, 1.8)
+        + f" (plain CPU work scales {scaling:.2f}x from 1 to 2 processes on this machine)",
         f"- support planes once per scene: {one['3D']['planes']['calls']} analyses for {len(SCENES)} scenes "
         f"and {images} images: {'met' if one['3D']['planes']['calls'] == len(SCENES) else 'MISSED'}",
     ]
@@ -158,7 +186,8 @@ def main() -> None:
                 f"{name}, {workers} worker(s): {results[f'{name}-{workers}']['rate_per_s']:.2f}/s",
                 file=sys.stderr,
             )
-    text = report(results, args.images)
+    scaling = machine_scaling()
+    text = report(results, args.images, scaling)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "result.json").write_text(
         json.dumps({"machine": machine(), "results": results}, indent=1) + "\n"

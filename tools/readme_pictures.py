@@ -59,7 +59,9 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as temp:
         demo = Path(temp) / "demo"
         place("demo_kitchen_0001", DEMO_SEED, demo)
-        top = np.hstack([cv2.imread(str(demo / f / "000000.png")) for f in ("images", "previews")])
+        top = np.hstack(
+            [cv2.imread(str(demo / name)) for name in ("images/000000.png", "previews/000000.jpg")]
+        )
         bottom = np.hstack(
             [depth_colour(demo / "depth" / "000000.png"), instance_colour(demo / "instances" / "000000.png")]
         )
@@ -81,7 +83,7 @@ def main() -> None:
         command = ["compare", "--scene", "demo_kitchen_0001", "--n", str(COMPARE_IMAGES), "--objects", "4"]
         if scene3d([*command, "--variants", variants, "--seed", "1", "--out", str(compare_out)]) != 0:
             sys.exit("scene3d compare failed")
-        shown = [cv2.imread(str(compare_out / m / "previews" / "000000.png")) for m in COMPARE_SHOWN]
+        shown = [cv2.imread(str(compare_out / m / "previews" / "000000.jpg")) for m in COMPARE_SHOWN]
         cv2.imwrite(
             str(args.out / "comparison.jpg"),
             cv2.resize(np.hstack(shown), (1440, 360), interpolation=cv2.INTER_AREA),

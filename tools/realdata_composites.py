@@ -129,7 +129,7 @@ def main() -> None:
                 np.hstack(
                     [
                         cv2.imread(str(out / "images" / "000000.png")),
-                        cv2.imread(str(out / "previews" / "000000.png")),
+                        cv2.imread(str(out / "previews" / "000000.jpg")),
                     ]
                 )
             )

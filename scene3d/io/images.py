@@ -33,6 +33,19 @@ def read_rgb(path: Path) -> np.ndarray:
     return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
 
 
+PREVIEW_JPEG_QUALITY = 90
+
+
+def encode_jpeg(rgb: np.ndarray, quality: int = PREVIEW_JPEG_QUALITY) -> bytes:
+    """JPEG bytes of an RGB uint8 image (H, W, 3): for pictures people look at, not data."""
+    ok, buffer = cv2.imencode(
+        ".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, quality]
+    )
+    if not ok:
+        raise RuntimeError(f"JPEG encoding failed for an array of shape {rgb.shape}")
+    return buffer.tobytes()
+
+
 def encode_png(image: np.ndarray) -> bytes:
     """PNG bytes of a uint8/uint16 image; 3-channel input is taken as RGB."""
     if image.ndim == 3 and image.shape[2] == 3:

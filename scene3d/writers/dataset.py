@@ -5,7 +5,7 @@ Layout::
     OUT/images/000000.png      composite colour (8-bit RGB PNG)
     OUT/instances/000000.png   instance map (16-bit PNG; 0 = background, k = instance_id k)
     OUT/depth/000000.png       composite depth (16-bit PNG, millimetres, 0 = no reading)
-    OUT/previews/000000.png    composite with boxes, for people (unless turned off)
+    OUT/previews/000000.jpg    composite with boxes, for people (JPEG; unless turned off)
     OUT/records/000000.json    everything the finished files need of image 0 (written last)
     OUT/coco.json              annotations (see scene3d.writers.coco)
     OUT/labels/000000.txt      with "yolo": YOLO labels, and OUT/data.yaml (see scene3d.writers.yolo)
@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from scene3d.io.files import json_bytes, write_bytes_atomic
-from scene3d.io.images import encode_png
+from scene3d.io.images import encode_jpeg, encode_png
 from scene3d.objects import ObjectAsset
 from scene3d.pipeline import Composite
 from scene3d.writers import bop
@@ -111,7 +111,7 @@ def encode_image(index: int, composite: Composite, seed: list[int], spec: Datase
         f"depth/{stem}.png": depth_png,
     }
     if spec.previews:
-        files[f"previews/{stem}.png"] = encode_png(draw_preview(composite.rgb, annotations))
+        files[f"previews/{stem}.jpg"] = encode_jpeg(draw_preview(composite.rgb, annotations))
     if "yolo" in spec.formats:
         files[f"labels/{stem}.txt"] = yolo_labels(annotations, list(spec.categories), w, h).encode()
     if "voc" in spec.formats:
