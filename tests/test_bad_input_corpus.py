@@ -169,7 +169,7 @@ CASES: dict[str, Case] = {
     "member-escapes-the-folder": scene_case(
         edit_spec(lambda spec: spec.update(color="../color.png")),
         "scene.json",
-        "points outside the scene folder",
+        "points outside the folder",
     ),
     "zero-gravity": scene_case(
         edit_spec(lambda spec: spec.update(gravity=[0, 0, 0])), "scene.json", "gravity"

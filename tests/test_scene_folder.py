@@ -120,7 +120,7 @@ def test_unknown_field_is_rejected(folder: Path) -> None:
 
 def test_member_may_not_leave_the_folder(folder: Path) -> None:
     edit_spec(folder, depth="../elsewhere/depth.png")
-    expect_error(folder, "scene.json", "points outside the scene folder")
+    expect_error(folder, "scene.json", "points outside the folder")
 
 
 def test_unnamed_label_ids(folder: Path) -> None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import os
 import shutil
 import tempfile
@@ -58,6 +59,31 @@ def read_settings(path: Path, known: set[str], what: str) -> dict:
     if unknown:
         raise InputError(path, f"unknown key(s) {', '.join(unknown)} (known: {', '.join(sorted(known))})")
     return values
+
+
+def spec_number(spec_path: Path, name: str, value: object) -> float:
+    """A description file's field ``name`` as a finite number; InputError naming the file if not."""
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise InputError(spec_path, f"'{name}' must be a finite number, got {value!r}")
+    return float(value)
+
+
+def spec_text(spec_path: Path, name: str, value: object) -> str:
+    """A description file's field ``name`` as a non-empty string; InputError naming the file if not."""
+    if not isinstance(value, str) or not value:
+        raise InputError(spec_path, f"'{name}' must be a non-empty string, got {value!r}")
+    return value
+
+
+def spec_member(folder: Path, spec_path: Path, name: str, value: object) -> Path:
+    """A description file's field ``name`` as a file path inside ``folder``; InputError naming
+    the description if it is not a file name or points outside the folder."""
+    if not isinstance(value, str) or not value:
+        raise InputError(spec_path, f"'{name}' must be a file name, got {value!r}")
+    path = (folder / value).resolve()
+    if not path.is_relative_to(Path(folder).resolve()):
+        raise InputError(spec_path, f"'{name}' points outside the folder: {value!r}")
+    return path
 
 
 def check_output_dir(out: Path, overwrite: bool) -> None:

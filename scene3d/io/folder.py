@@ -22,14 +22,13 @@ Paths are relative to the folder and may not leave it.
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 
 import numpy as np
 
 from scene3d.camera import Intrinsics
 from scene3d.errors import InputError
-from scene3d.io.files import write_bytes_atomic
+from scene3d.io.files import spec_member, spec_number, write_bytes_atomic
 from scene3d.io.images import encode_png, read_image, read_rgb
 from scene3d.scene import Scene
 
@@ -38,21 +37,6 @@ FORMAT_VERSION = 1
 _REQUIRED = {"format", "version", "color", "depth", "depth_scale_m", "intrinsics"}
 _OPTIONAL = {"id", "labels", "label_names", "gravity", "metadata"}
 _INTRINSIC_KEYS = ("fx", "fy", "cx", "cy", "width", "height")
-
-
-def _number(spec_path: Path, name: str, value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise InputError(spec_path, f"'{name}' must be a finite number, got {value!r}")
-    return float(value)
-
-
-def _member(folder: Path, spec_path: Path, key: str, value: object) -> Path:
-    if not isinstance(value, str) or not value:
-        raise InputError(spec_path, f"'{key}' must be a file name, got {value!r}")
-    path = (folder / value).resolve()
-    if not path.is_relative_to(folder.resolve()):
-        raise InputError(spec_path, f"'{key}' points outside the scene folder: {value!r}")
-    return path
 
 
 def _parse_intrinsics(spec_path: Path, raw: object) -> Intrinsics:
@@ -64,7 +48,7 @@ def _parse_intrinsics(spec_path: Path, raw: object) -> Intrinsics:
     unknown = sorted(set(raw) - set(_INTRINSIC_KEYS))
     if unknown:
         raise InputError(spec_path, f"intrinsics have unknown keys {', '.join(unknown)}")
-    values = {key: _number(spec_path, f"intrinsics.{key}", raw[key]) for key in _INTRINSIC_KEYS}
+    values = {key: spec_number(spec_path, f"intrinsics.{key}", raw[key]) for key in _INTRINSIC_KEYS}
     for key in ("width", "height"):
         if not values[key].is_integer():
             raise InputError(spec_path, f"intrinsics.{key} must be a whole number of pixels")
@@ -137,18 +121,18 @@ def load_scene_folder(folder: Path) -> Scene:
     spec_path = folder / "scene.json"
     spec = _read_spec(spec_path)
     intrinsics = _parse_intrinsics(spec_path, spec["intrinsics"])
-    scale = _number(spec_path, "depth_scale_m", spec["depth_scale_m"])
+    scale = spec_number(spec_path, "depth_scale_m", spec["depth_scale_m"])
     if scale <= 0:
         raise InputError(spec_path, f"'depth_scale_m' must be positive, got {scale}")
-    color_path = _member(folder, spec_path, "color", spec["color"])
-    depth_path = _member(folder, spec_path, "depth", spec["depth"])
+    color_path = spec_member(folder, spec_path, "color", spec["color"])
+    depth_path = spec_member(folder, spec_path, "depth", spec["depth"])
     rgb = read_rgb(color_path)
     _check_size(color_path, rgb, intrinsics)
     depth = _read_depth(depth_path, scale)
     _check_size(depth_path, depth, intrinsics)
     labels, label_names = None, {}
     if "labels" in spec:
-        labels_path = _member(folder, spec_path, "labels", spec["labels"])
+        labels_path = spec_member(folder, spec_path, "labels", spec["labels"])
         labels, label_names = _read_labels(labels_path, spec_path, spec.get("label_names"))
         _check_size(labels_path, labels, intrinsics)
     gravity = None
@@ -156,7 +140,7 @@ def load_scene_folder(folder: Path) -> Scene:
         raw = spec["gravity"]
         if not isinstance(raw, list) or len(raw) != 3:
             raise InputError(spec_path, f"'gravity' must be a list of 3 numbers, got {raw!r}")
-        g = np.array([_number(spec_path, "gravity", v) for v in raw])
+        g = np.array([spec_number(spec_path, "gravity", v) for v in raw])
         if np.linalg.norm(g) < 1e-9:
             raise InputError(spec_path, "'gravity' must not be the zero vector")
         gravity = g / np.linalg.norm(g)

@@ -20,7 +20,7 @@ import trimesh
 from PIL import Image
 
 from scene3d.errors import InputError
-from scene3d.io.files import write_bytes_atomic
+from scene3d.io.files import spec_member, spec_number, spec_text, write_bytes_atomic
 from scene3d.io.images import encode_png, read_image, read_rgb
 from scene3d.objects import ObjectAsset, limit_texture, sprite_asset, white_material
 
@@ -190,22 +190,35 @@ def save_object(asset: ObjectAsset, folder: Path, source: dict) -> None:
 
 
 def load_object(folder: Path) -> ObjectAsset:
-    """Load an object folder written by :func:`save_object`."""
-    spec_path = Path(folder) / "object.json"
+    """Load an object folder written by :func:`save_object`; InputError naming the file if
+    its description or its mesh or sprite is not as that wrote it."""
+    folder = Path(folder)
+    spec_path = folder / "object.json"
     try:
         spec = json.loads(spec_path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
         raise InputError(spec_path, f"not a readable object description ({error})") from None
-    if spec.get("format") != FORMAT_NAME or spec.get("version") != FORMAT_VERSION:
+    if (
+        not isinstance(spec, dict)
+        or spec.get("format") != FORMAT_NAME
+        or spec.get("version") != FORMAT_VERSION
+    ):
         raise InputError(spec_path, f"expected format {FORMAT_NAME!r} version {FORMAT_VERSION}")
-    file = Path(folder) / spec["file"]
-    if spec["kind"] == "sprite":
+    name, category = (
+        spec_text(spec_path, "name", spec.get("name")),
+        spec_text(spec_path, "category", spec.get("category")),
+    )
+    file = spec_member(folder, spec_path, "file", spec.get("file"))
+    if spec.get("kind") == "sprite":
+        height_m = spec_number(spec_path, "height_m", spec.get("height_m"))
+        if height_m <= 0:
+            raise InputError(spec_path, f"'height_m' must be positive, got {height_m}")
         bgra = read_image(file)
         if bgra.ndim != 3 or bgra.shape[2] != 4:
             raise InputError(file, "sprite must be an RGBA PNG")
-        return sprite_asset(
-            spec["name"], spec["category"], cv2.cvtColor(bgra, cv2.COLOR_BGRA2RGBA), spec["height_m"]
-        )
+        return sprite_asset(name, category, cv2.cvtColor(bgra, cv2.COLOR_BGRA2RGBA), height_m)
+    if spec.get("kind") != "mesh":
+        raise InputError(spec_path, f"'kind' must be 'mesh' or 'sprite', got {spec.get('kind')!r}")
     mesh = _load_trimesh(file)
     _metric_material(mesh)
-    return ObjectAsset.from_mesh(spec["name"], spec["category"], mesh)
+    return ObjectAsset.from_mesh(name, category, mesh)
