@@ -88,11 +88,15 @@ class ProcessEngine:
         waiting = list(reversed(numbered))
         running: dict[concurrent.futures.Future, tuple[int, Any]] = {}
         while waiting or running:
-            while waiting and len(running) < self.workers * IN_FLIGHT_PER_WORKER:
-                number, task = waiting.pop()
-                running[self.pool.submit(function, task)] = (number, task)
-            finished, _ = concurrent.futures.wait(running, return_when=concurrent.futures.FIRST_COMPLETED)
             broken = False
+            while waiting and len(running) < self.workers * IN_FLIGHT_PER_WORKER and not broken:
+                number, task = waiting.pop()
+                try:
+                    running[self.pool.submit(function, task)] = (number, task)
+                except BrokenProcessPool:
+                    waiting.append((number, task))
+                    broken = True
+            finished = () if broken else concurrent.futures.wait(running, return_when="FIRST_COMPLETED")[0]
             for future in finished:
                 number, task = running.pop(future)
                 if isinstance(future.exception(), BrokenProcessPool):

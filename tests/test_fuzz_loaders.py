@@ -73,6 +73,15 @@ def scratch():
     shutil.rmtree(folder)
 
 
+def copy_with_field(source: Path, folder: Path, description: str, key: str, value: object) -> Path:
+    """``source`` copied to ``folder`` with field ``key`` of its JSON ``description`` set to ``value``."""
+    shutil.copytree(source, folder)
+    spec = json.loads((folder / description).read_text())
+    spec[key] = value
+    (folder / description).write_text(json.dumps(spec))
+    return folder
+
+
 def fresh(scratch: Path, name: str) -> Path:
     path = scratch / name
     shutil.rmtree(path, ignore_errors=True)
@@ -110,12 +119,7 @@ JSON_VALUES = st.recursive(
     st.sampled_from(["id", "color", "depth", "depth_scale_m", "intrinsics", "labels", "gravity"]), JSON_VALUES
 )
 def test_scene_folder_field_values(scratch: Path, key: str, value: object) -> None:
-    folder = fresh(scratch, "scene_values")
-    shutil.copytree(DEMO, folder)
-    spec_path = folder / "scene.json"
-    spec = json.loads(spec_path.read_text())
-    spec[key] = value
-    spec_path.write_text(json.dumps(spec))
+    folder = copy_with_field(DEMO, fresh(scratch, "scene_values"), "scene.json", key, value)
     loads_or_says_why(lambda: load_scene_folder(folder), folder)
 
 
@@ -202,12 +206,7 @@ def test_meshes(scratch: Path, suffix: str, data) -> None:
 @FUZZ
 @given(st.sampled_from(["format", "version", "kind", "file", "name", "category", "height_m"]), JSON_VALUES)
 def test_object_folder_field_values(scratch: Path, object_folder: Path, key: str, value: object) -> None:
-    folder = fresh(scratch, "object_values")
-    shutil.copytree(object_folder, folder)
-    spec_path = folder / "object.json"
-    spec = json.loads(spec_path.read_text())
-    spec[key] = value
-    spec_path.write_text(json.dumps(spec))
+    folder = copy_with_field(object_folder, fresh(scratch, "object_values"), "object.json", key, value)
     loads_or_says_why(lambda: load_object(folder), folder)
 
 
