@@ -2,8 +2,8 @@
 
 Boxes are ``(x, y, width, height)`` in pixels, COCO style: the tight box of a mask
 spans its leftmost to rightmost pixel, so ``width = x_max - x_min + 1``. Amodal
-quantities come from the object rendered alone on a canvas padded beyond the
-image, so the part cut off by the image border still counts.
+quantities come from the object rendered alone on a canvas that holds its whole
+projection, beyond the image too, so the part cut off by the image border still counts.
 """
 
 from __future__ import annotations

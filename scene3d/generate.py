@@ -52,9 +52,9 @@ from scene3d.writers.dataset import (
     FORMATS,
     DatasetSpec,
     EncodedImage,
+    RecordFiles,
     encode_image,
     finish_dataset,
-    read_records,
     write_encoded,
 )
 
@@ -372,21 +372,44 @@ def _job_json(config: JobConfig) -> dict:
     return {"scene3d_version": __version__, "config": config.to_json()}
 
 
-def _summary(records: list[dict], spec: DatasetSpec, config: JobConfig, skipped: dict[str, str]) -> dict:
+@dataclass(frozen=True)
+class _Brief:
+    """What the summary and the manifest need of one image (its record stays on disk)."""
+
+    index: int
+    scene_id: str
+    seed: list[int]
+    objects_placed: int
+    shortfall_reason: str | None
+    category_ids: tuple[int, ...]
+
+    @classmethod
+    def of(cls, record: dict) -> _Brief:
+        return cls(
+            record["index"],
+            record["scene_id"],
+            record["seed"],
+            record["objects_placed"],
+            record["shortfall_reason"],
+            tuple(a["category_id"] for a in record["coco_annotations"]),
+        )
+
+
+def _summary(records: list[_Brief], spec: DatasetSpec, config: JobConfig, skipped: dict[str, str]) -> dict:
     per_category: Counter[str] = Counter()
     names = {index + 1: name for index, name in enumerate(spec.categories)}
     for record in records:
-        per_category.update(names[a["category_id"]] for a in record["coco_annotations"])
+        per_category.update(names[c] for c in record.category_ids)
     shortfalls = Counter(
-        r["shortfall_reason"].split(": ", 1)[-1] for r in records if r["shortfall_reason"] is not None
+        r.shortfall_reason.split(": ", 1)[-1] for r in records if r.shortfall_reason is not None
     )
     return {
         "images": len(records),
         "objects_asked": len(records) * config.objects_per_image,
-        "objects_placed": sum(r["objects_placed"] for r in records),
+        "objects_placed": sum(r.objects_placed for r in records),
         "instances": sum(per_category.values()),
         "instances_per_category": dict(sorted(per_category.items())),
-        "images_per_scene": dict(sorted(Counter(r["scene_id"] for r in records).items())),
+        "images_per_scene": dict(sorted(Counter(r.scene_id for r in records).items())),
         "images_short_of_objects": sum(shortfalls.values()),
         "shortfall_reasons": dict(sorted(shortfalls.items())),
         "scenes_skipped": dict(sorted(skipped.items())),
@@ -428,7 +451,8 @@ def generate(
             raise InputError("scenes", f"no usable scene ({reasons})")
         scene_ids = tuple(scene_id for scene_id, _ in checks)
         _prepare_output(out, config, resume, overwrite)
-        done = read_records(out, config.images)
+        stored = RecordFiles(out, config.images)
+        done = [_Brief.of(stored.read(i)) if stored.exists(i) else None for i in range(config.images)]
         # grouped by scene, so each worker analyses a scene once per group (the bytes do not
         # depend on the order)
         order = sorted(range(config.images), key=lambda i: (i % len(usable), i))
@@ -439,7 +463,7 @@ def generate(
         ) as bar:
             for encoded in runner.imap_unordered(_image_task, tasks):
                 with stage("write"):
-                    done[encoded.index] = write_encoded(out, encoded)
+                    done[encoded.index] = _Brief.of(write_encoded(out, encoded))
                 bar.update()
     except BaseException as error:
         runner.close(abort=True)
@@ -463,12 +487,14 @@ def _finish(
     config: JobConfig,
     assets: list[ObjectAsset],
     scene_ids: tuple[str, ...],
-    done: list[dict],
+    done: list[_Brief],
     skipped: dict[str, str],
 ) -> dict:
     """Write the dataset files, the summary and the manifest (last) of a job whose images are done."""
     spec = DatasetSpec.for_assets(assets, scene_ids, config.formats, config.previews)
-    finish_dataset(out, done, spec, assets, f"scene3d {__version__}: {len(done)} composites")
+    finish_dataset(
+        out, RecordFiles(out, len(done)), spec, assets, f"scene3d {__version__}: {len(done)} composites"
+    )
     summary = _summary(done, spec, config, skipped)
     write_bytes_atomic(out / "summary.json", json_bytes(summary))
     manifest = {
@@ -476,12 +502,7 @@ def _finish(
         "seeds": "image i: numpy.random.default_rng([config.seed, i])",
         "scenes": list(scene_ids),
         "images": [
-            {
-                "index": r["index"],
-                "scene_id": r["scene_id"],
-                "seed": r["seed"],
-                "objects": len(r["coco_annotations"]),
-            }
+            {"index": r.index, "scene_id": r.scene_id, "seed": r.seed, "objects": len(r.category_ids)}
             for r in done
         ],
         "counts": {k: summary[k] for k in ("images", "objects_asked", "objects_placed", "instances")},

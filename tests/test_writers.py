@@ -1,4 +1,5 @@
-"""YOLO, VOC and BOP outputs agree with the COCO annotations they are written beside."""
+"""YOLO, VOC and BOP outputs agree with the COCO annotations they are written beside; COCO is
+streamed as the indented JSON of its content."""
 
 from __future__ import annotations
 
@@ -9,9 +10,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 import trimesh
+from hypothesis import given
+from hypothesis import strategies as st
 from pycocotools.coco import COCO
 
+from scene3d.io.files import json_bytes
 from scene3d.io.images import read_image
+from scene3d.writers.coco import coco_json_chunks
 
 from tests_support import run_cli
 
@@ -161,3 +166,20 @@ def test_bop_ground_truth_matches_coco(dataset: Path) -> None:
             assert size.max() <= models[str(entry["obj_id"])]["diameter"] <= np.linalg.norm(size) + 1e-6
             seen += 1
     assert seen >= 5
+
+
+@given(st.lists(st.integers(0, 3), max_size=5), st.lists(st.sampled_from(["can", "mug", "box"]), unique=True))
+def test_streamed_coco_json_is_the_indented_json_of_its_content(
+    per_image: list[int], categories: list[str]
+) -> None:
+    images = [{"id": i, "file_name": f"images/{i:06d}.png", "seed": [3, i]} for i in range(len(per_image))]
+    annotations = [
+        [{"id": 0, "image_id": i, "bbox": [1, 2, 3, 4], "pose": {"R": [0.5] * 9}} for _ in range(n)]
+        for i, n in enumerate(per_image)
+    ]
+    streamed = b"".join(coco_json_chunks(images, annotations, categories, "test"))
+    content = json.loads(streamed)
+    assert streamed == json_bytes(content)
+    assert [a["id"] for a in content["annotations"]] == list(range(1, sum(per_image) + 1))
+    assert [c["name"] for c in content["categories"]] == categories
+    assert content["images"] == images

@@ -8,7 +8,7 @@ import math
 import os
 import shutil
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 import yaml
@@ -20,6 +20,12 @@ def write_bytes_atomic(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` via a temporary file in the same folder and a rename;
     JobError naming ``path`` if the file system refuses (full, read-only, no permission).
     """
+    write_chunks_atomic(path, (data,))
+
+
+def write_chunks_atomic(path: Path, chunks: Iterable[bytes]) -> None:
+    """Write the concatenated ``chunks`` to ``path`` as write_bytes_atomic does, one chunk at
+    a time (so a large file need not be in memory at once)."""
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
@@ -27,7 +33,8 @@ def write_bytes_atomic(path: Path, data: bytes) -> None:
         raise JobError(path, f"cannot write ({error.strerror})") from None
     try:
         with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
+            for chunk in chunks:
+                handle.write(chunk)
         os.chmod(tmp, 0o644)
         os.replace(tmp, path)
     except BaseException as error:

@@ -14,6 +14,9 @@ and ``depth_file``.
 
 from __future__ import annotations
 
+import json
+from collections.abc import Iterable, Iterator
+
 import numpy as np
 from pycocotools import mask as mask_utils
 
@@ -73,21 +76,44 @@ def coco_annotation(
     }
 
 
-def coco_dataset(
-    images: list[dict], annotations: list[list[dict]], categories: list[str], description: str
-) -> dict:
-    """A whole COCO dataset dict; ``annotations[i]`` (from coco_annotation, any ``id``) belong to
-    ``images[i]``. Annotation ids are renumbered from 1 in order."""
-    entries = [
+def coco_categories(categories: list[str]) -> list[dict]:
+    """COCO category entries, ids from 1 in the order given."""
+    return [
+        {"id": index + 1, "name": name, "supercategory": "object"} for index, name in enumerate(categories)
+    ]
+
+
+def coco_json_chunks(
+    images: Iterable[dict], annotations: Iterable[list[dict]], categories: list[str], description: str
+) -> Iterator[bytes]:
+    """A whole COCO dataset as JSON bytes (indented as scene3d.io.files.json_bytes would),
+    a piece at a time, so a dataset of any size is written without holding it all.
+
+    ``images`` and ``annotations`` are iterated once each; ``annotations`` yields, in the order
+    of the images, each image's annotations (from coco_annotation, any ``id``): they are
+    numbered from 1 in that order. ``categories`` are names, ids from 1.
+    """
+    yield b'{\n "info": ' + _json_at({"description": description}, 1) + b',\n "images": '
+    yield from _json_list((image for image in images), 1)
+    yield b',\n "annotations": '
+    numbered = (
         {**annotation, "id": number}
         for number, annotation in enumerate((a for group in annotations for a in group), start=1)
-    ]
-    return {
-        "info": {"description": description},
-        "images": images,
-        "annotations": entries,
-        "categories": [
-            {"id": index + 1, "name": name, "supercategory": "object"}
-            for index, name in enumerate(categories)
-        ],
-    }
+    )
+    yield from _json_list(numbered, 1)
+    yield b',\n "categories": ' + _json_at(coco_categories(categories), 1) + b"\n}\n"
+
+
+def _json_at(value: object, depth: int) -> bytes:
+    """``value`` as json.dumps(indent=1) writes it ``depth`` levels deep in a document."""
+    return json.dumps(value, indent=1).replace("\n", "\n" + " " * depth).encode()
+
+
+def _json_list(values: Iterable[object], depth: int) -> Iterator[bytes]:
+    """A JSON list ``depth`` levels deep, as json.dumps(indent=1) writes it, item by item."""
+    inner = " " * (depth + 1)
+    first = True
+    for value in values:
+        yield (b"[\n" if first else b",\n") + inner.encode() + _json_at(value, depth + 1)
+        first = False
+    yield b"[]" if first else b"\n" + b" " * depth + b"]"

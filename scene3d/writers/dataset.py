@@ -20,17 +20,18 @@ the whole-dataset files from the records.
 from __future__ import annotations
 
 import json
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from scene3d.io.files import json_bytes, write_bytes_atomic
+from scene3d.io.files import json_bytes, write_bytes_atomic, write_chunks_atomic
 from scene3d.io.images import encode_jpeg, encode_png
 from scene3d.objects import ObjectAsset
 from scene3d.pipeline import Composite
 from scene3d.writers import bop
-from scene3d.writers.coco import MIN_VISIB_FRACT, coco_annotation, coco_dataset, coco_image
+from scene3d.writers.coco import MIN_VISIB_FRACT, coco_annotation, coco_image, coco_json_chunks
 from scene3d.writers.preview import draw_preview
 from scene3d.writers.voc import voc_xml
 from scene3d.writers.yolo import yolo_data_yaml, yolo_labels
@@ -156,41 +157,65 @@ def write_image(folder: Path, index: int, composite: Composite, seed: list[int],
     return write_encoded(folder, encode_image(index, composite, seed, spec))
 
 
-def read_records(folder: Path, count: int) -> list[dict | None]:
-    """The records of images 0..count-1 (None where an image is not complete)."""
-    records: list[dict | None] = []
-    for index in range(count):
-        path = record_path(folder, index)
-        records.append(json.loads(path.read_text()) if path.is_file() else None)
-    return records
+class RecordFiles:
+    """The records of a dataset folder's images 0..count-1, read from disk on each iteration
+    (none held in memory), for finish_dataset over datasets of any size."""
+
+    def __init__(self, folder: Path, count: int) -> None:
+        self.folder, self.count = Path(folder), count
+
+    def __len__(self) -> int:
+        return self.count
+
+    def __iter__(self) -> Iterator[dict]:
+        return (self.read(index) for index in range(self.count))
+
+    def exists(self, index: int) -> bool:
+        """Whether image ``index`` is complete (its record is written)."""
+        return record_path(self.folder, index).is_file()
+
+    def read(self, index: int) -> dict:
+        """Image ``index``'s record."""
+        return json.loads(record_path(self.folder, index).read_text())
 
 
 def finish_dataset(
-    folder: Path, records: list[dict], spec: DatasetSpec, assets: list[ObjectAsset], description: str
-) -> dict:
-    """Write the whole-dataset files from every image's record; return the COCO dict."""
-    coco = coco_dataset(
-        [r["coco_image"] for r in records],
-        [r["coco_annotations"] for r in records],
-        list(spec.categories),
-        description,
+    folder: Path, records: Iterable[dict], spec: DatasetSpec, assets: list[ObjectAsset], description: str
+) -> None:
+    """Write the whole-dataset files from every image's record. ``records`` (a list, or
+    RecordFiles for large datasets) is iterated more than once; coco.json is streamed."""
+    write_chunks_atomic(
+        folder / "coco.json",
+        coco_json_chunks(
+            (r["coco_image"] for r in records),
+            (r["coco_annotations"] for r in records),
+            list(spec.categories),
+            description,
+        ),
     )
-    write_bytes_atomic(folder / "coco.json", json_bytes(coco))
     if "yolo" in spec.formats:
         write_bytes_atomic(folder / "data.yaml", yolo_data_yaml(list(spec.categories)).encode())
     if "bop" in spec.formats:
-        by_name = {asset.name: asset for asset in assets}
-        models = folder / "bop" / "models"
-        for obj_id, name in enumerate(spec.assets, start=1):
-            write_bytes_atomic(models / f"obj_{obj_id:06d}.ply", bop.model_ply(by_name[name]))
-        info = {str(i): bop.model_info(by_name[name]) for i, name in enumerate(spec.assets, start=1)}
-        write_bytes_atomic(models / "models_info.json", json_bytes(info))
-        for number, scene_id in enumerate(spec.scenes):
-            mine = [r for r in records if r["scene_id"] == scene_id]
-            if not mine:
-                continue
-            scene_dir = folder / bop.scene_folder(number)
-            for key, name in (("gt", "scene_gt"), ("gt_info", "scene_gt_info"), ("camera", "scene_camera")):
-                entries = {r["index"]: r["bop"][key] for r in mine}
-                write_bytes_atomic(scene_dir / f"{name}.json", bop.scene_json(entries))
-    return coco
+        _finish_bop(folder, records, spec, assets)
+
+
+def _finish_bop(folder: Path, records: Iterable[dict], spec: DatasetSpec, assets: list[ObjectAsset]) -> None:
+    """The BOP models and, per source scene, scene_gt / scene_gt_info / scene_camera."""
+    by_name = {asset.name: asset for asset in assets}
+    models = folder / "bop" / "models"
+    for obj_id, name in enumerate(spec.assets, start=1):
+        write_bytes_atomic(models / f"obj_{obj_id:06d}.ply", bop.model_ply(by_name[name]))
+    info = {str(i): bop.model_info(by_name[name]) for i, name in enumerate(spec.assets, start=1)}
+    write_bytes_atomic(models / "models_info.json", json_bytes(info))
+    keys = (("gt", "scene_gt"), ("gt_info", "scene_gt_info"), ("camera", "scene_camera"))
+    per_scene: dict[str, dict[str, dict]] = {}
+    for record in records:
+        entries = per_scene.setdefault(record["scene_id"], {key: {} for key, _ in keys})
+        for key, _ in keys:
+            entries[key][record["index"]] = record["bop"][key]
+    for number, scene_id in enumerate(spec.scenes):
+        if scene_id not in per_scene:
+            continue
+        scene_dir = folder / bop.scene_folder(number)
+        for key, name in keys:
+            write_bytes_atomic(scene_dir / f"{name}.json", bop.scene_json(per_scene[scene_id][key]))
