@@ -107,8 +107,13 @@ def test_scene_folder_json(scratch: Path, data) -> None:
     loads_or_says_why(lambda: load_scene_folder(folder), folder)
 
 
+# no subnormal floats: torch, once imported by other tests, sets the CPU to flush them to zero
 JSON_VALUES = st.recursive(
-    st.none() | st.booleans() | st.integers(-(2**40), 2**40) | st.floats() | st.text(max_size=8),
+    st.none()
+    | st.booleans()
+    | st.integers(-(2**40), 2**40)
+    | st.floats(allow_subnormal=False)
+    | st.text(max_size=8),
     lambda inner: st.lists(inner, max_size=3) | st.dictionaries(st.text(max_size=6), inner, max_size=3),
     max_leaves=6,
 )
