@@ -656,6 +656,12 @@ def main(argv: list[str] | None = None) -> int:
     except Scene3dError as error:
         print(f"scene3d: error: {error}", file=sys.stderr)
         return 2 if isinstance(error, InputError) else 1
+    except KeyboardInterrupt:
+        hint = (
+            "; what is written is complete, --resume finishes the job" if args.command == "generate" else ""
+        )
+        print(f"scene3d: interrupted{hint}", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -14,7 +14,10 @@ nothing beyond the standard library.
 from __future__ import annotations
 
 import concurrent.futures
+import contextlib
 import multiprocessing
+import signal
+import threading
 import uuid
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures.process import BrokenProcessPool
@@ -62,6 +65,21 @@ class InProcessEngine:
         self.finalizer()
 
 
+@contextlib.contextmanager
+def _interrupts_ignored() -> Iterator[None]:
+    """Ignore Ctrl-C (SIGINT) in this process for the block. Worker processes started in it
+    inherit the ignoring for good: a terminal's Ctrl-C reaches the whole process group, and
+    the caller, which gets it, stops the workers itself (so none prints its own traceback)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 class ProcessEngine:
     """Spawned local worker processes; a pool whose worker died is rebuilt and its unfinished
     tasks resubmitted (``retries`` times per job)."""
@@ -92,7 +110,8 @@ class ProcessEngine:
             while waiting and len(running) < self.workers * IN_FLIGHT_PER_WORKER and not broken:
                 number, task = waiting.pop()
                 try:
-                    running[self.pool.submit(function, task)] = (number, task)
+                    with _interrupts_ignored():  # a submit may start a worker process
+                        running[self.pool.submit(function, task)] = (number, task)
                 except BrokenProcessPool:
                     waiting.append((number, task))
                     broken = True

@@ -92,6 +92,25 @@ def test_sigkill_at_random_moments_then_resume(reference: Path, tmp_path: Path) 
         assert_same_tree(reference, out)
 
 
+def test_ctrl_c_stops_the_job_in_one_line_and_resume_finishes_it(reference: Path, tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    command = [sys.executable, "-m", "scene3d", *ARGS, "--workers", "2", "--out", str(out)]
+    process = subprocess.Popen(command, start_new_session=True, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while records_written(out) < 1 and time.monotonic() < deadline:
+        time.sleep(0.01)
+    os.killpg(process.pid, signal.SIGINT)  # what a terminal's Ctrl-C does: the whole group
+    _, err = process.communicate(timeout=60)
+    assert process.returncode == 130
+    assert err.strip().splitlines() == [
+        "scene3d: interrupted; what is written is complete, --resume finishes the job"
+    ]
+    assert_partial_tree(reference, out)
+    finished = subprocess.run([*command, "--resume"], capture_output=True, text=True)
+    assert finished.returncode == 0, finished.stderr
+    assert_same_tree(reference, out)
+
+
 class FullDisk:
     """Stands in for the ``os`` module of scene3d.io.files: once ``budget`` bytes are
     written, a write stores what fits and fails with ENOSPC, like a full file system."""
