@@ -7,8 +7,9 @@ A folder without ``manifest.json`` is an unfinished job: ``resume=True`` finishe
 
 Image ``i`` uses the random generator ``numpy.random.default_rng([seed, i])`` and the
 scene ``usable[i % len(usable)]`` (the job's scenes that have a support surface, in
-order), so its bytes do not depend on the number of workers, on the order images
-finish in, or on interruptions.
+order), so its bytes do not depend on the number of workers, on the engine (local
+processes or Ray, see scene3d.engines), on the order images finish in, or on
+interruptions. Workers compute and encode images; this process writes every file.
 """
 
 from __future__ import annotations
