@@ -106,31 +106,35 @@ class ProcessEngine:
         waiting = list(reversed(numbered))
         running: dict[concurrent.futures.Future, tuple[int, Any]] = {}
         while waiting or running:
-            broken = False
-            while waiting and len(running) < self.workers * IN_FLIGHT_PER_WORKER and not broken:
+            broken: BrokenProcessPool | None = None
+            while waiting and len(running) < self.workers * IN_FLIGHT_PER_WORKER and broken is None:
                 number, task = waiting.pop()
                 try:
                     with _interrupts_ignored():  # a submit may start a worker process
                         running[self.pool.submit(function, task)] = (number, task)
-                except BrokenProcessPool:
+                except BrokenProcessPool as error:
                     waiting.append((number, task))
-                    broken = True
-            finished = () if broken else concurrent.futures.wait(running, return_when="FIRST_COMPLETED")[0]
+                    broken = error
+            finished = (
+                ()
+                if broken is not None
+                else concurrent.futures.wait(running, return_when="FIRST_COMPLETED")[0]
+            )
             for future in finished:
                 number, task = running.pop(future)
                 if isinstance(future.exception(), BrokenProcessPool):
-                    broken = True
+                    broken = future.exception()
                     waiting.append((number, task))
                 else:
                     yield number, future.result()
-            if broken:
+            if broken is not None:
                 waiting.extend(running.values())
                 running.clear()
-                self._restart()
+                self._restart(broken)
 
-    def _restart(self) -> None:
+    def _restart(self, cause: BrokenProcessPool) -> None:
         if self.retries_left == 0:
-            raise JobError("worker processes", "a worker died too often (killed or out of memory?)")
+            raise JobError("worker processes", f"a worker died too often (killed or out of memory?): {cause}")
         self.retries_left -= 1
         self.pool.shutdown(wait=True, cancel_futures=True)
         self.pool = self._start()
