@@ -307,19 +307,20 @@ def _outline(hull: np.ndarray, tolerance_m: float) -> np.ndarray:
 def _shadowed(
     background_rgb: np.ndarray, space: PlacementSpace, objects: list[RenderedObject], params: ShadowParams
 ) -> np.ndarray:
-    """The background (H, W, 3) uint8 darkened by all objects' contact shadows on their surfaces."""
+    """The background (H, W, 3) uint8 darkened by all objects' contact shadows on the surfaces
+    of the planes they stand on (every piece of the plane, so a shadow crosses their borders)."""
     light = np.ones(background_rgb.shape[0] * background_rgb.shape[1], np.float32)
     for rendered in objects:
         placement = rendered.placement
-        index = placement.surface_index
-        uv = space.surfaces[index].to_plane_uv(placement.vertices_m).astype(np.float32)
-        near, factor = shadow_factors(
-            space.pixel_uv_m[index],
-            _outline(cv2.convexHull(uv), FOOTPRINT_OUTLINE_TOLERANCE_M),
-            params.falloff_m(placement.footprint_radius_m),
-            params.strength,
-        )
-        light[space.pixel_indices[index][near]] *= factor
+        for index in space.same_plane[placement.surface_index]:
+            uv = space.surfaces[index].to_plane_uv(placement.vertices_m).astype(np.float32)
+            near, factor = shadow_factors(
+                space.pixel_uv_m[index],
+                _outline(cv2.convexHull(uv), FOOTPRINT_OUTLINE_TOLERANCE_M),
+                params.falloff_m(placement.footprint_radius_m),
+                params.strength,
+            )
+            light[space.pixel_indices[index][near]] *= factor
     shaded = np.flatnonzero(light < 1.0)
     result = background_rgb.copy()
     flat = result.reshape(-1, 3)

@@ -129,3 +129,32 @@ def test_distance_to_a_convex_polygon_agrees_with_shapely(corners: np.ndarray, p
     )
     expected = shapely.distance(hull, shapely.points(points))
     np.testing.assert_allclose(distance_to_convex_polygon(points, outline), expected, atol=1e-9)
+
+
+def test_a_contact_shadow_crosses_onto_other_pieces_of_the_same_plane() -> None:
+    from types import SimpleNamespace
+
+    from scene3d.pipeline import _shadowed
+
+    shape = (40, 60)
+    indices = np.arange(shape[0] * shape[1])
+    rows, cols = np.divmod(indices, shape[1])
+    uv = np.stack([cols * 0.01, rows * 0.01], axis=1)  # 1 cm per pixel, plane coordinates = (x, y)
+    plane = SimpleNamespace(to_plane_uv=lambda points: points[:, :2])
+    left, right = indices[cols < 30], indices[cols >= 30]  # two pieces of one plane
+    space = SimpleNamespace(
+        surfaces=(plane, plane),
+        same_plane=((0, 1), (0, 1)),
+        pixel_indices=(left, right),
+        pixel_uv_m=(uv[left], uv[right]),
+    )
+    angles = np.linspace(0, 2 * np.pi, 32, endpoint=False)
+    ring = np.stack([0.27 + 0.03 * np.cos(angles), 0.2 + 0.03 * np.sin(angles), np.zeros(32)], axis=1)
+    standing = SimpleNamespace(
+        placement=SimpleNamespace(vertices_m=ring, surface_index=0, footprint_radius_m=0.03)
+    )
+    background = np.full((*shape, 3), 200, np.uint8)
+    shadowed = _shadowed(background, space, [standing], ShadowParams(strength=0.5))
+    assert shadowed[20, 27, 0] == 100  # under the object, on its own piece
+    assert shadowed[20, 31, 0] < 200  # across the border, on the other piece
+    assert shadowed[20, 59, 0] == 200  # far away
