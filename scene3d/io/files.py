@@ -49,6 +49,21 @@ def json_bytes(value: object) -> bytes:
     return (json.dumps(value, indent=1) + "\n").encode()
 
 
+def read_json_object(path: Path, missing_hint: str = "") -> dict:
+    """A JSON file holding one object (a description such as scene.json); InputError naming
+    the file if it is missing (``missing_hint`` appended), not UTF-8 JSON, or not an object."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(path, f"file not found{missing_hint}")
+    try:
+        value = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise InputError(path, f"not valid JSON ({error})") from None
+    if not isinstance(value, dict):
+        raise InputError(path, "must hold a JSON object")
+    return value
+
+
 def read_settings(path: Path, known: set[str], what: str) -> dict:
     """A YAML file's mapping of settings (empty file: {}), its keys all in ``known``; InputError
     naming the file if it is missing, not YAML, not a mapping, or has unknown keys."""

@@ -28,7 +28,7 @@ import numpy as np
 
 from scene3d.camera import Intrinsics
 from scene3d.errors import InputError
-from scene3d.io.files import spec_member, spec_number, write_bytes_atomic
+from scene3d.io.files import read_json_object, spec_member, spec_number, write_bytes_atomic
 from scene3d.io.images import encode_png, read_image, read_rgb
 from scene3d.scene import Scene
 
@@ -58,14 +58,7 @@ def _parse_intrinsics(spec_path: Path, raw: object) -> Intrinsics:
 
 
 def _read_spec(spec_path: Path) -> dict:
-    if not spec_path.is_file():
-        raise InputError(spec_path, "file not found (a scene folder needs a scene.json)")
-    try:
-        spec = json.loads(spec_path.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise InputError(spec_path, f"not valid JSON ({error})") from None
-    if not isinstance(spec, dict):
-        raise InputError(spec_path, "must hold a JSON object")
+    spec = read_json_object(spec_path, " (a scene folder needs a scene.json)")
     missing = sorted(_REQUIRED - set(spec))
     if missing:
         raise InputError(spec_path, f"missing required field(s) {', '.join(missing)}")

@@ -20,7 +20,7 @@ import trimesh
 from PIL import Image
 
 from scene3d.errors import InputError
-from scene3d.io.files import spec_member, spec_number, spec_text, write_bytes_atomic
+from scene3d.io.files import read_json_object, spec_member, spec_number, spec_text, write_bytes_atomic
 from scene3d.io.images import encode_png, read_image, read_rgb
 from scene3d.objects import ObjectAsset, limit_texture, sprite_asset, white_material
 
@@ -194,15 +194,8 @@ def load_object(folder: Path) -> ObjectAsset:
     its description or its mesh or sprite is not as that wrote it."""
     folder = Path(folder)
     spec_path = folder / "object.json"
-    try:
-        spec = json.loads(spec_path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise InputError(spec_path, f"not a readable object description ({error})") from None
-    if (
-        not isinstance(spec, dict)
-        or spec.get("format") != FORMAT_NAME
-        or spec.get("version") != FORMAT_VERSION
-    ):
+    spec = read_json_object(spec_path)
+    if spec.get("format") != FORMAT_NAME or spec.get("version") != FORMAT_VERSION:
         raise InputError(spec_path, f"expected format {FORMAT_NAME!r} version {FORMAT_VERSION}")
     name, category = (
         spec_text(spec_path, "name", spec.get("name")),
