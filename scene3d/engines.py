@@ -15,11 +15,12 @@ from __future__ import annotations
 
 import concurrent.futures
 import contextlib
+import itertools
 import multiprocessing
 import signal
 import threading
 import uuid
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterator
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Protocol
 
@@ -80,7 +81,21 @@ def _interrupts_ignored() -> Iterator[None]:
         signal.signal(signal.SIGINT, previous)
 
 
-class ProcessEngine:
+class _NumberedEngine:
+    """map and imap_unordered over ``_run``, which yields (task number, result) as tasks finish."""
+
+    def _run(self, function: Callable, numbered: list[tuple[int, Any]]) -> Iterator[tuple[int, Any]]:
+        raise NotImplementedError
+
+    def map(self, function: Callable, tasks: list) -> list:
+        results = dict(self._run(function, list(enumerate(tasks))))
+        return [results[i] for i in range(len(tasks))]
+
+    def imap_unordered(self, function: Callable, tasks: list) -> Iterator:
+        return (result for _, result in self._run(function, list(enumerate(tasks))))
+
+
+class ProcessEngine(_NumberedEngine):
     """Spawned local worker processes; a pool whose worker died is rebuilt and its unfinished
     tasks resubmitted (``retries`` times per job)."""
 
@@ -93,13 +108,6 @@ class ProcessEngine:
         return concurrent.futures.ProcessPoolExecutor(
             self.workers, multiprocessing.get_context("spawn"), self.initializer, self.initargs
         )
-
-    def map(self, function: Callable, tasks: list) -> list:
-        results = dict(self._run(function, list(enumerate(tasks))))
-        return [results[i] for i in range(len(tasks))]
-
-    def imap_unordered(self, function: Callable, tasks: list) -> Iterator:
-        return (result for _, result in self._run(function, list(enumerate(tasks))))
 
     def _run(self, function: Callable, numbered: list[tuple[int, Any]]) -> Iterator[tuple[int, Any]]:
         """(number, result) pairs as tasks finish, rebuilding the pool when a worker dies."""
@@ -159,7 +167,7 @@ def _ray_task(job: str, initializer: Callable, initargs: tuple, function: Callab
     return function(task)
 
 
-class RayEngine:
+class RayEngine(_NumberedEngine):
     """Tasks on a Ray cluster: a new local one with ``workers`` CPUs, or the one at ``address``
     (``auto`` finds a running one). Scene and object paths must be readable on every node;
     results return to this process, so the output folder need not be shared.
@@ -199,29 +207,21 @@ class RayEngine:
         self.setup = (uuid.uuid4().hex, ray.put(initializer), ray.put(initargs))
         self.pending: list = []
 
-    def map(self, function: Callable, tasks: list) -> list:
-        results = dict(self._run(function, enumerate(tasks)))
-        return [results[i] for i in range(len(tasks))]
-
-    def imap_unordered(self, function: Callable, tasks: list) -> Iterator:
-        return (result for _, result in self._run(function, enumerate(tasks)))
-
-    def _run(self, function: Callable, numbered: Iterable[tuple[int, Any]]) -> Iterator[tuple[int, Any]]:
-        ray = self.ray
+    def _run(self, function: Callable, numbered: list[tuple[int, Any]]) -> Iterator[tuple[int, Any]]:
         waiting = iter(numbered)
         numbers: dict = {}
-        for number, task in waiting:
-            numbers[self.remote.remote(*self.setup, function, task)] = number
-            if len(numbers) >= self.in_flight:
-                break
+
+        def submit(count: int) -> None:
+            for number, task in itertools.islice(waiting, count):
+                numbers[self.remote.remote(*self.setup, function, task)] = number
+
+        submit(self.in_flight)
         while numbers:
             self.pending = list(numbers)
-            (ready,), _ = ray.wait(self.pending, num_returns=1)
+            (ready,), _ = self.ray.wait(self.pending, num_returns=1)
             number = numbers.pop(ready)
             yield number, self._result(ready)
-            for next_number, task in waiting:
-                numbers[self.remote.remote(*self.setup, function, task)] = next_number
-                break
+            submit(1)
         self.pending = []
 
     def _result(self, ref: Any) -> Any:
