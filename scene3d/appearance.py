@@ -110,23 +110,6 @@ def shadow_factors(
     return near, (1.0 - strength * np.exp(-0.5 * (distance / falloff_m) ** 2)).astype(np.float32)
 
 
-def contact_shadow(
-    shape: tuple[int, int],
-    pixel_indices: np.ndarray,
-    pixel_uv_m: np.ndarray,
-    footprint_uv_m: np.ndarray,
-    falloff_m: float,
-    strength: float,
-) -> np.ndarray:
-    """Light factor (H, W) float32 in [1 - strength, 1] of one object's shadow on one surface
-    (see shadow_factors); ``pixel_indices`` (N,) are the surface pixels' flat image indices.
-    Pixels off the surface keep factor 1."""
-    light = np.ones(shape[0] * shape[1], np.float32)
-    near, factor = shadow_factors(pixel_uv_m, footprint_uv_m, falloff_m, strength)
-    light[pixel_indices[near]] = factor
-    return light.reshape(shape)
-
-
 def estimate_noise_sigma(gray: np.ndarray, mask: np.ndarray | None = None) -> float:
     """Standard deviation of white noise in a float gray image (H, W), in its own units.
 

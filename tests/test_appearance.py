@@ -13,7 +13,6 @@ from hypothesis.extra import numpy as hnp
 from scene3d.appearance import (
     SensorParams,
     ShadowParams,
-    contact_shadow,
     distance_to_convex_polygon,
     estimate_blur_sigma_px,
     estimate_noise_sigma,
@@ -21,6 +20,7 @@ from scene3d.appearance import (
     match_colour,
     match_sensor,
     sensor_profile,
+    shadow_factors,
 )
 from scene3d.compose import Layer
 
@@ -48,14 +48,22 @@ def test_contact_shadow_is_darkest_under_the_footprint_and_fades_with_distance()
     uv = np.stack([cols * 0.01, rows * 0.01], axis=1)  # 1 cm per pixel
     surface = indices[rows >= 10]  # the top 10 rows are not on the surface
     footprint = np.array(shapely.Point(0.3, 0.3).buffer(0.05, 64).exterior.coords)[:-1]
-    light = contact_shadow(shape, surface, uv[surface], footprint, 0.02, 0.5)
-    assert light[30, 30] == pytest.approx(0.5)  # under the footprint: full strength
+
+    def light(strength: float) -> np.ndarray:
+        """The light factor image (H, W): 1 where the shadow does not reach."""
+        image = np.ones(shape[0] * shape[1], np.float32)
+        near, factor = shadow_factors(uv[surface], footprint, 0.02, strength)
+        image[surface[near]] = factor
+        return image.reshape(shape)
+
+    shadow = light(0.5)
+    assert shadow[30, 30] == pytest.approx(0.5)  # under the footprint: full strength
     # 3 cm outside the 5 cm disc: 1 - 0.5 exp(-0.5 (3 / 2)^2)
-    assert light[30, 38] == pytest.approx(1 - 0.5 * np.exp(-0.5 * 1.5**2), abs=1e-4)
-    assert np.all(light[:10] == 1.0)  # off the surface
-    assert light[30, 0] == 1.0  # beyond three fall-off lengths
-    assert np.all(np.diff(light[30, 35:45]) >= 0)
-    assert np.all(contact_shadow(shape, surface, uv[surface], footprint, 0.02, 0.0) == 1.0)
+    assert shadow[30, 38] == pytest.approx(1 - 0.5 * np.exp(-0.5 * 1.5**2), abs=1e-4)
+    assert np.all(shadow[:10] == 1.0)  # off the surface
+    assert shadow[30, 0] == 1.0  # beyond three fall-off lengths
+    assert np.all(np.diff(shadow[30, 35:45]) >= 0)
+    assert np.all(light(0.0) == 1.0)
 
 
 def test_shadow_falloff_scales_with_the_object() -> None:
