@@ -17,7 +17,9 @@ Objects are pasted in order, each over the earlier ones; a position is refused w
 new mask overlaps an earlier one by more than 40% of the smaller (``|A & B| / min(|A|,
 |B|)``). Boxes are the tight boxes of the pasted masks, as the paper has them, even where a
 later object covers part of one (``update_boxes``, ours, boxes only what stays visible).
-Meshes enter through a view rendered from them (see ``object_view``); sprites directly.
+Each pasted object is one of its training views, drawn at random: meshes enter through 72 views
+rendered from them (24 turns at 10, 30 and 50 degrees of elevation, standing in for BigBird's
+turntable photographs; see ``object_views``), sprites through their own photograph.
 """
 
 from __future__ import annotations
@@ -31,10 +33,10 @@ import numpy as np
 from scene3d.annotate import Annotation, overlap_share, tight_box
 from scene3d.camera import Intrinsics
 from scene3d.compose import BLENDERS, Layer
+from scene3d.composite import Composite
 from scene3d.errors import InputError
 from scene3d.objects import ObjectAsset
-from scene3d.pipeline import Composite
-from scene3d.render import Lighting, Renderer
+from scene3d.render import Lighting, Renderer, canvas_window
 from scene3d.scene import Scene
 from scene3d.timing import stage
 
@@ -85,12 +87,31 @@ class ObjectView:
         rgba: straight-alpha crop (h, w, 4) uint8, the object's bottom on the last row.
         median_depth_m: median depth of the object in the view (the paper's z-bar).
         focal_px: the view camera's focal length.
+        yaw_deg, elevation_deg: where the view camera stood (0, 0: facing the object's -y side,
+            level with its centre; a sprite's photograph counts as that).
     """
 
     asset: ObjectAsset
     rgba: np.ndarray
     median_depth_m: float
     focal_px: float = VIEW_FOCAL_PX
+    yaw_deg: float = 0.0
+    elevation_deg: float = 0.0
+
+
+@dataclass(frozen=True)
+class ViewParams:
+    """The training views rendered from a mesh, standing in for BigBird's turntable photographs:
+    a VIEW_FOCAL_PX camera ``distance_m`` from the object's centre, at ``yaws`` equally spaced
+    turns about it at each of ``elevations_deg`` above it."""
+
+    yaws: int = 24
+    elevations_deg: tuple[float, ...] = (10.0, 30.0, 50.0)
+    distance_m: float = 0.7
+
+
+VIEW_CAMERA = Intrinsics(VIEW_FOCAL_PX, VIEW_FOCAL_PX, 639.5, 511.5, 1280, 1024)
+"""The camera of the training views: 1280 x 1024 pixels, a 60 degree horizontal field of view."""
 
 
 def _crop_to_alpha(rgba: np.ndarray) -> tuple[np.ndarray, tuple[slice, slice]]:
@@ -99,35 +120,54 @@ def _crop_to_alpha(rgba: np.ndarray) -> tuple[np.ndarray, tuple[slice, slice]]:
     return rgba[window], window
 
 
-def object_view(
-    asset: ObjectAsset, renderer: Renderer, distance_m: float = 0.7, elevation_deg: float = 15.0
+def _rendered_view(
+    asset: ObjectAsset, renderer: Renderer, distance_m: float, yaw_deg: float, elevation_deg: float
 ) -> ObjectView:
-    """The training view of an asset.
-
-    A sprite is its own photograph; taken with VIEW_FOCAL_PX, its median depth is the
-    distance at which its real height spans its pixel height. A mesh is rendered upright,
-    its -y side to a VIEW_FOCAL_PX camera ``distance_m`` from its centre and
-    ``elevation_deg`` above it, and cropped; its median depth is that of its pixels.
-    """
-    if asset.sprite_rgba is not None:
-        rgba, _ = _crop_to_alpha(asset.sprite_rgba)
-        return ObjectView(asset, rgba, VIEW_FOCAL_PX * asset.height_m / rgba.shape[0])
+    """The asset rendered upright, seen from ``distance_m`` at ``yaw_deg`` about it and
+    ``elevation_deg`` above its centre by the VIEW_CAMERA, cropped to the object."""
     centre = np.array([0.0, 0.0, asset.height_m / 2.0])
-    elevation = np.radians(elevation_deg)
-    eye = centre + distance_m * np.array([0.0, -np.cos(elevation), np.sin(elevation)])
+    yaw, elevation = np.radians(yaw_deg), np.radians(elevation_deg)
+    direction = np.array(
+        [np.sin(yaw) * np.cos(elevation), -np.cos(yaw) * np.cos(elevation), np.sin(elevation)]
+    )
+    eye = centre + distance_m * direction
     forward = (centre - eye) / np.linalg.norm(centre - eye)
     right = np.cross(forward, [0.0, 0.0, 1.0])
     right /= np.linalg.norm(right)
     object_from_camera = np.eye(4)
     object_from_camera[:3, :3] = np.stack([right, np.cross(forward, right), forward], axis=1)
     object_from_camera[:3, 3] = eye
-    camera = Intrinsics(VIEW_FOCAL_PX, VIEW_FOCAL_PX, 639.5, 511.5, 1280, 1024)
-    render = renderer.render(camera, asset, np.linalg.inv(object_from_camera), Lighting())
+    pose = np.linalg.inv(object_from_camera)
+    vertices = asset.mesh.vertices @ pose[:3, :3].T + pose[:3, 3]
+    x0, y0, width, height = canvas_window(VIEW_CAMERA, vertices)
+    render = renderer.render(VIEW_CAMERA.window(x0, y0, width, height), asset, pose, Lighting())
     colour = np.clip(np.round(render.rgb * 255.0), 0, 255).astype(np.uint8)
     alpha = np.clip(np.round(render.alpha * 255.0), 0, 255).astype(np.uint8)
     rgba, window = _crop_to_alpha(np.dstack([colour, alpha]))
     depth = render.depth_m[window]
-    return ObjectView(asset, rgba, float(np.median(depth[depth > 0])))
+    return ObjectView(
+        asset, rgba, float(np.median(depth[depth > 0])), VIEW_FOCAL_PX, float(yaw_deg), float(elevation_deg)
+    )
+
+
+def object_views(
+    asset: ObjectAsset, renderer: Renderer, params: ViewParams = ViewParams()
+) -> tuple[ObjectView, ...]:
+    """The training views of an asset; the 2D method pastes one of them, drawn per object.
+
+    A sprite is its own photograph (one view); taken with VIEW_FOCAL_PX, its median depth is
+    the distance at which its real height spans its pixel height. A mesh is rendered upright
+    from every yaw and elevation of ``params`` (see ViewParams) and cropped; a view's median
+    depth is that of its pixels.
+    """
+    if asset.sprite_rgba is not None:
+        rgba, _ = _crop_to_alpha(asset.sprite_rgba)
+        return (ObjectView(asset, rgba, VIEW_FOCAL_PX * asset.height_m / rgba.shape[0]),)
+    return tuple(
+        _rendered_view(asset, renderer, params.distance_m, 360.0 * turn / params.yaws, elevation)
+        for elevation in params.elevations_deg
+        for turn in range(params.yaws)
+    )
 
 
 @dataclass(frozen=True)
@@ -206,7 +246,7 @@ def _scale(
 
 def _paste_one(
     scene: Scene,
-    view: ObjectView,
+    views: tuple[ObjectView, ...],
     variant: Variant,
     candidates: np.ndarray,
     rng: np.random.Generator,
@@ -215,6 +255,7 @@ def _paste_one(
 ) -> Paste | None:
     height, width = scene.depth_m.shape
     focal = float(np.sqrt(scene.intrinsics.fx * scene.intrinsics.fy))
+    view = views[int(rng.integers(len(views)))]
     for _ in range(params.attempts_per_object):
         flat = (
             int(candidates[rng.integers(len(candidates))])
@@ -256,23 +297,24 @@ def paste_composite(
     scene: Scene,
     surface_masks: list[np.ndarray],
     surface_kinds: list[str],
-    views: list[ObjectView],
+    views: list[tuple[ObjectView, ...]],
     variant: Variant,
     rng: np.random.Generator,
     params: PasteParams = PasteParams(),
 ) -> Composite:
-    """Paste ``views`` in order into the scene as ``variant`` does (see the module docstring)."""
+    """Paste one object per entry of ``views`` (each object's training views, one drawn for it)
+    in order into the scene as ``variant`` does (see the module docstring)."""
     candidates = support_pixels(surface_masks, surface_kinds)
     pastes: list[Paste] = []
     reason = None
     if variant.position == "SP" and len(candidates) == 0:
         reason = "no support-surface pixels (floor excluded)"
-    for view in views if reason is None else []:
+    for own_views in views if reason is None else []:
         with stage("placement"):
-            paste = _paste_one(scene, view, variant, candidates, rng, params, pastes)
+            paste = _paste_one(scene, own_views, variant, candidates, rng, params, pastes)
         if paste is None:
             reason = (
-                f"placed {len(pastes)} of {len(views)}: no position for {view.asset.name} after "
+                f"placed {len(pastes)} of {len(views)}: no position for {own_views[0].asset.name} after "
                 f"{params.attempts_per_object} attempts"
             )
             break

@@ -38,13 +38,14 @@ from scene3d.baseline import (
     PasteParams,
     Variant,
     base_point_m,
-    object_view,
+    object_views,
     paste_composite,
 )
 from scene3d.compose import BLENDERS, OcclusionParams
+from scene3d.composite import Composite
 from scene3d.io.files import json_bytes, write_bytes_atomic
 from scene3d.objects import ObjectAsset
-from scene3d.pipeline import Composite, CompositeParams, SceneGeometry, make_composite, prepare_scene
+from scene3d.pipeline import CompositeParams, SceneGeometry, make_composite, prepare_scene
 from scene3d.render import Renderer
 from scene3d.scene import Scene
 from scene3d.writers.dataset import DatasetSpec, finish_dataset, write_image
@@ -166,7 +167,7 @@ def compare(
     (``out/3D``, ``out/SP-BL-SS``, ...), ``out/comparison.json`` and ``out/report.html``."""
     spec = DatasetSpec.for_assets(assets, (scene.scene_id,))
     prepared = prepare_scene(scene, geometry, params)
-    views = {a.name: object_view(a, renderer) for a in assets}
+    views = {a.name: object_views(a, renderer) for a in assets}
     for asset in assets:
         _ = asset.resting_poses  # computed once per asset: keep it out of the timings
     masks, kinds = [s.mask for s in geometry.targets], [s.kind for s in geometry.targets]

@@ -29,15 +29,15 @@ from tqdm import tqdm
 
 from scene3d import __version__
 from scene3d.appearance import SensorParams, ShadowParams
-from scene3d.baseline import ObjectView, PasteParams, object_view, parse_variant, paste_composite
+from scene3d.baseline import ObjectView, PasteParams, object_views, parse_variant, paste_composite
 from scene3d.compose import BLENDERS, HolePolicy, OcclusionParams
+from scene3d.composite import Composite
 from scene3d.engines import make_engine
 from scene3d.errors import InputError, JobError
 from scene3d.io import catalog
 from scene3d.io.files import json_bytes, read_settings, write_bytes_atomic
 from scene3d.objects import ObjectAsset
 from scene3d.pipeline import (
-    Composite,
     CompositeParams,
     SceneGeometry,
     ScenePreparation,
@@ -238,7 +238,7 @@ class _Worker:
                 asset.resting_poses  # noqa: B018
         self.renderer: Renderer | None = None
         self.scenes: collections.OrderedDict[str, _UsableScene | _UnusableScene] = collections.OrderedDict()
-        self.views: dict[str, ObjectView] = {}
+        self.views: dict[str, tuple[ObjectView, ...]] = {}
 
     def prepare(self, ref: str) -> _UsableScene | _UnusableScene:
         """The analysed scene, or why it has nowhere to place objects. The last
@@ -294,7 +294,7 @@ class _Worker:
         """A 2D baseline composite: objects drawn uniformly, pasted as the config's variant."""
         for asset in self.assets:
             if asset.name not in self.views:
-                self.views[asset.name] = object_view(asset, self.renderer)
+                self.views[asset.name] = object_views(asset, self.renderer)
         draws = rng.integers(len(self.assets), size=self.config.objects_per_image)
         targets = prepared.geometry.targets
         return paste_composite(

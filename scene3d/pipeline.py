@@ -7,14 +7,13 @@ The CLI and dataset writers call these functions; nothing here touches files.
 
 from __future__ import annotations
 
-import math
 from collections import Counter
 from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
 
-from scene3d.annotate import Annotation, Silhouette, annotate, overlap_share, silhouette
+from scene3d.annotate import Silhouette, annotate, overlap_share, silhouette
 from scene3d.appearance import (
     SensorParams,
     SensorProfile,
@@ -35,6 +34,7 @@ from scene3d.compose import (
     occlusion_reference,
     visible_instances_against,
 )
+from scene3d.composite import Composite
 from scene3d.errors import InputError
 from scene3d.geometry import (
     Gravity,
@@ -56,7 +56,7 @@ from scene3d.placement import (
     place_asset,
     placement_space,
 )
-from scene3d.render import Lighting, Renderer
+from scene3d.render import Lighting, Renderer, canvas_window
 from scene3d.scene import Scene
 from scene3d.timing import stage
 
@@ -146,32 +146,6 @@ def prepare_scene(scene: Scene, geometry: SceneGeometry, params: CompositeParams
 
 
 @dataclass(frozen=True, eq=False)
-class Composite:
-    """One synthetic image and its ground truth.
-
-    Attributes:
-        scene_id: the background scene.
-        intrinsics: its camera.
-        rgb: composite colour, uint8 (H, W, 3).
-        instances: exclusive instance map, int32 (H, W); 0 = background, k + 1 = placement k.
-        depth_m: scene depth with the visible objects in it, float32 (H, W), 0 = no reading.
-        placements: every placed object: Placements, or for the 2D baseline
-            (scene3d.baseline) its Pastes.
-        annotations: objects with at least one visible pixel.
-        shortfall_reason: why fewer objects than asked were placed, else None.
-    """
-
-    scene_id: str
-    intrinsics: Intrinsics
-    rgb: np.ndarray
-    instances: np.ndarray
-    depth_m: np.ndarray
-    placements: tuple
-    annotations: tuple[Annotation, ...]
-    shortfall_reason: str | None
-
-
-@dataclass(frozen=True, eq=False)
 class RenderedObject:
     """A placement rendered alone, on the part of the image around it.
 
@@ -188,24 +162,9 @@ class RenderedObject:
     silhouette: Silhouette
 
 
-MIN_RENDER_CANVAS_PX = 128
-"""Render canvases are squares of this size times a power of two, so the few sizes in use
-keep their GL framebuffers (a new size costs more than the render)."""
-
-
 def render_window(intrinsics: Intrinsics, placement: Placement) -> tuple[int, int, int, int]:
-    """(x0, y0, width, height) in image pixels of a square canvas that holds an object's
-    whole projection with a 2-pixel margin (see MIN_RENDER_CANVAS_PX). The projection is
-    taken within the image's size beyond each border (an object reaching behind the
-    camera is cut there)."""
-    vertices = placement.vertices_m
-    uv = intrinsics.project(vertices[vertices[:, 2] > 1e-3])
-    size = np.array([intrinsics.width, intrinsics.height])
-    low = np.clip(np.floor(uv.min(axis=0)) - 2, -size, 2 * size - 1).astype(int)
-    high = np.clip(np.ceil(uv.max(axis=0)) + 2, low, 2 * size - 1).astype(int)
-    extent = int((high - low + 1).max())
-    side = MIN_RENDER_CANVAS_PX * 2 ** max(0, math.ceil(math.log2(extent / MIN_RENDER_CANVAS_PX)))
-    return int(low[0]), int(low[1]), side, side
+    """The canvas (x0, y0, width, height) a placement is rendered on (see canvas_window)."""
+    return canvas_window(intrinsics, placement.vertices_m)
 
 
 def render_object(

@@ -8,6 +8,7 @@ metres.
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass
 from typing import Protocol
@@ -29,6 +30,25 @@ of and 0.375 px above the centre; shifting by that much makes depth and masks ex
 at pixel centres (measured: 0.01 mm median on a 50-degree slanted plane, against
 0.6-2 mm without). The anti-aliased colour moves by the same fraction of a pixel.
 """
+
+
+MIN_RENDER_CANVAS_PX = 128
+"""Render canvases are squares of this size times a power of two, so the few sizes in use
+keep their GL framebuffers (a new size costs more than the render)."""
+
+
+def canvas_window(intrinsics: Intrinsics, vertices_m: np.ndarray) -> tuple[int, int, int, int]:
+    """(x0, y0, width, height) in image pixels of a square canvas that holds the projection of
+    camera-frame vertices (N, 3) with a 2-pixel margin (see MIN_RENDER_CANVAS_PX). The
+    projection is taken within the image's size beyond each border (an object reaching behind
+    the camera is cut there)."""
+    uv = intrinsics.project(vertices_m[vertices_m[:, 2] > 1e-3])
+    size = np.array([intrinsics.width, intrinsics.height])
+    low = np.clip(np.floor(uv.min(axis=0)) - 2, -size, 2 * size - 1).astype(int)
+    high = np.clip(np.ceil(uv.max(axis=0)) + 2, low, 2 * size - 1).astype(int)
+    extent = int((high - low + 1).max())
+    side = MIN_RENDER_CANVAS_PX * 2 ** max(0, math.ceil(math.log2(extent / MIN_RENDER_CANVAS_PX)))
+    return int(low[0]), int(low[1]), side, side
 
 
 @dataclass(frozen=True, eq=False)

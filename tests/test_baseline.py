@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 
@@ -12,7 +13,8 @@ from scene3d.baseline import (
     VIEW_FOCAL_PX,
     ObjectView,
     PasteParams,
-    object_view,
+    ViewParams,
+    object_views,
     parse_variant,
     paste_composite,
     support_pixels,
@@ -42,8 +44,9 @@ def table_mask() -> np.ndarray:
     return mask
 
 
-def view(median_depth_m: float = 1.0) -> ObjectView:
-    return ObjectView(CARD, RGBA, median_depth_m)
+def view(median_depth_m: float = 1.0) -> tuple[ObjectView, ...]:
+    """The card's training views: one photograph."""
+    return (ObjectView(CARD, RGBA, median_depth_m),)
 
 
 def test_the_eight_paper_variants_and_ours_parse() -> None:
@@ -176,14 +179,29 @@ def test_si_pastes_the_crop_and_bl_changes_only_the_pasted_pixels() -> None:
             assert not np.all(composite.rgb[pasted] == (200, 30, 30))
 
 
-def test_mesh_views_are_rendered_upright_with_their_median_depth(renderer) -> None:
+def test_mesh_views_cover_the_turntable_and_elevations_at_their_median_depth(renderer) -> None:
     can = soda_can(0)
-    mesh_view = object_view(can, renderer)
-    h, w = mesh_view.rgba.shape[:2]
+    views = object_views(can, renderer)
+    params = ViewParams()
+    assert len(views) == params.yaws * len(params.elevations_deg) == 72
+    assert [(v.yaw_deg, v.elevation_deg) for v in views[:2]] == [(0.0, 10.0), (15.0, 10.0)]
+    assert {v.elevation_deg for v in views} == {10.0, 30.0, 50.0}
+    front = views[0]
+    h, w = front.rgba.shape[:2]
     # 0.122 m tall and 0.066 m wide at about 0.7 m with a 1108.5 px focal length
     assert h == pytest.approx(VIEW_FOCAL_PX * 0.122 / 0.7, rel=0.2)
     assert w == pytest.approx(VIEW_FOCAL_PX * 0.066 / 0.7, rel=0.2)
-    assert 0.6 < mesh_view.median_depth_m < 0.7  # the can's front, short of its axis at 0.7 m
-    assert mesh_view.rgba[-1, :, 3].max() > 0 and mesh_view.rgba[0, :, 3].max() > 0
-    sprite_view = object_view(CARD, renderer)
+    assert 0.6 < front.median_depth_m < 0.7  # the can's front, short of its axis at 0.7 m
+    assert front.rgba[-1, :, 3].max() > 0 and front.rgba[0, :, 3].max() > 0
+
+    def differ(a: ObjectView, b: ObjectView) -> float:
+        size = (min(a.rgba.shape[1], b.rgba.shape[1]), min(a.rgba.shape[0], b.rgba.shape[0]))
+        colour = [cv2.resize(v.rgba[..., :3], size).astype(int) for v in (a, b)]
+        return float(np.abs(colour[0] - colour[1]).mean())
+
+    # turning the can shows another part of its print; from higher up its lid shows
+    assert differ(front, views[params.yaws // 4]) > 5
+    assert differ(front, views[2 * params.yaws]) > 5
+    assert differ(front, views[0]) == 0
+    (sprite_view,) = object_views(CARD, renderer)
     assert sprite_view.median_depth_m == pytest.approx(VIEW_FOCAL_PX * 0.2 / 40)

@@ -1,25 +1,16 @@
-"""The committed demo kitchen is exactly what tools/make_demo_scene.py makes."""
+"""The committed demo kitchen is exactly what scene3d.synth.demo_rooms (tools/make_demo_scene.py) makes."""
 
 from __future__ import annotations
-
-import importlib.util
-import sys
-from pathlib import Path
 
 import numpy as np
 
 from scene3d.io.catalog import load_scene
 from scene3d.pipeline import analyse_scene
-
-TOOL = Path(__file__).resolve().parents[1] / "tools" / "make_demo_scene.py"
+from scene3d.synth.demo_rooms import make_scene
 
 
 def test_generator_reproduces_the_committed_scene() -> None:
-    spec = importlib.util.spec_from_file_location("make_demo_scene", TOOL)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up there
-    spec.loader.exec_module(module)
-    made = module.make_scene()
+    made = make_scene()
     committed = load_scene("demo_kitchen_0001")
     np.testing.assert_array_equal(made.rgb, committed.rgb)
     np.testing.assert_allclose(made.depth_m, committed.depth_m, atol=0.0005 + 1e-6)

@@ -26,10 +26,10 @@ from pathlib import Path
 
 import numpy as np
 
+from scene3d.composite import Composite
 from scene3d.io.files import json_bytes, write_bytes_atomic, write_chunks_atomic
 from scene3d.io.images import encode_jpeg, encode_png
 from scene3d.objects import ObjectAsset
-from scene3d.pipeline import Composite
 from scene3d.writers import bop
 from scene3d.writers.coco import MIN_VISIB_FRACT, coco_annotation, coco_image, coco_json_chunks
 from scene3d.writers.preview import draw_preview

@@ -676,6 +676,9 @@ class RoomSpec:
         specular: material name -> (Blinn-Phong strength, exponent); missing materials are matte.
         metadata: scene-specific metadata written after the common fields (generator, seed, camera).
         dropout_blobs: ragged sensor dropout blobs drawn into the depth image.
+        supports: names of the box parts whose top faces objects may stand on (table tops,
+            counter tops, shelf boards), for scenes with objects standing in them.
+        interior_xy: ((x0, y0), (x1, y1)), the floor area (world metres) a camera may stand over.
     """
 
     scene_id: str
@@ -687,6 +690,8 @@ class RoomSpec:
     specular: Mapping[str, tuple[float, float]]
     metadata: dict = field(default_factory=dict)
     dropout_blobs: int = 12
+    supports: tuple[str, ...] = ()
+    interior_xy: tuple[tuple[float, float], tuple[float, float]] | None = None
 
 
 def albedo(parts: list[Part], hits: Hits, noise: ValueNoise, materials: Mapping[str, Material]) -> np.ndarray:
