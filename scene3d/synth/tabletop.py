@@ -169,7 +169,7 @@ def tabletop_view(
         pad = params.furniture_clearance_m
         if np.any(np.all((camera >= low - pad) & (camera <= high + pad), axis=1)):
             continue
-        aim = target + [0.0, 0.0, 0.01]
+        aim = target + np.array([0.0, 0.0, 0.01])
         hit = cast(raycaster, camera, (aim - camera)[None])
         if hit.t[0] < 0.98:  # something stands between the camera and the point it looks at
             continue
