@@ -13,13 +13,16 @@ from typing import NoReturn
 import numpy as np
 
 from scene3d import __version__
-from scene3d.backends import MODELS
 from scene3d.baseline import PAPER_VARIANTS, Variant, parse_variant
 from scene3d.compare import compare
 from scene3d.compose import BLENDERS, HolePolicy
+from scene3d.detection.backends import MODELS
+from scene3d.detection.data import AugmentParams
+from scene3d.detection.evaluate import run_evaluation
+from scene3d.detection.experiment import difference_markdown, read_experiment, run_experiment, table_markdown
+from scene3d.detection.train import TrainParams, run_training
 from scene3d.engines import ENGINES
 from scene3d.errors import InputError, Scene3dError
-from scene3d.experiment import TrainParams, run_evaluation, run_training
 from scene3d.generate import JobConfig, generate, make_config, read_config
 from scene3d.io import catalog, nyu_labeled
 from scene3d.io.fetch import NYU_LABELED_URL, download
@@ -31,7 +34,6 @@ from scene3d.io.sunrgbd import read_sunrgbd_frame
 from scene3d.io.tum import TUM_INTRINSICS, read_tum_pair, read_tum_sequence
 from scene3d.pipeline import analyse_scene
 from scene3d.placement import POSITIONS
-from scene3d.protocols import read_experiment, run_experiment, table_markdown
 from scene3d.render import PyrenderRenderer
 from scene3d.scene import Scene
 from scene3d.writers.dataset import FORMATS
@@ -43,6 +45,13 @@ def _positive_int(text: str) -> int:
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
     return value
+
+
+def _size(text: str) -> tuple[int, int]:
+    parts = text.lower().split("x")
+    if len(parts) != 2 or not all(p.isdigit() and int(p) >= 16 for p in parts):
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT of at least 16x16 pixels, got {text!r}")
+    return int(parts[0]), int(parts[1])
 
 
 def _fraction(text: str) -> float:
@@ -248,6 +257,15 @@ def _add_train(commands) -> None:
         "--init-weights",
         help="a torch weights file a torchvision detector starts from, where names and shapes fit",
     )
+    train.add_argument(
+        "--width", type=_positive_int, default=defaults.width, help="CenterNet's channel width"
+    )
+    train.add_argument(
+        "--input-size",
+        type=_size,
+        default=defaults.augment.input_size,
+        help="WxH of the training crops (default %(default)s; evaluation uses whole frames)",
+    )
     train.add_argument("--overwrite", action="store_true", help="replace an existing run folder")
     evaluate = commands.add_parser("evaluate", help="COCO mAP of a trained detector on a COCO folder")
     evaluate.add_argument("--model", type=Path, required=True, help="a model.pt written by `scene3d train`")
@@ -263,6 +281,11 @@ def _add_train(commands) -> None:
         "--out", type=Path, required=True, help="folder for the models, results.json, table.md"
     )
     experiment.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
+    experiment.add_argument(
+        "--resume",
+        action="store_true",
+        help="go on in an existing output folder, reusing the models already trained with the same settings",
+    )
 
 
 def _add_planes(commands) -> None:
@@ -470,7 +493,9 @@ def _train(args: argparse.Namespace) -> int:
         lr=args.lr,
         seed=args.seed,
         model=args.model,
+        width=args.width,
         init_weights=args.init_weights,
+        augment=AugmentParams(input_size=args.input_size),
     )
     with staged_dir(args.out, args.overwrite) as staging:
         log = run_training(folders, staging, params, progress=sys.stderr.isatty())
@@ -494,9 +519,14 @@ def _evaluate(args: argparse.Namespace) -> int:
 
 def _experiment(args: argparse.Namespace) -> int:
     experiment = read_experiment(args.config)
-    with staged_dir(args.out, args.overwrite) as staging:
-        rows = run_experiment(experiment, staging, progress=sys.stderr.isatty())
-    print(table_markdown(rows), end="")
+    if args.resume:
+        if not args.out.is_dir():
+            raise InputError(args.out, "no such folder, so there is no experiment to resume")
+        rows, difference = run_experiment(experiment, args.out, progress=sys.stderr.isatty())
+    else:
+        with staged_dir(args.out, args.overwrite) as staging:
+            rows, difference = run_experiment(experiment, staging, progress=sys.stderr.isatty())
+    print(table_markdown(rows) + difference_markdown(difference), end="")
     print(f"wrote {args.out / 'table.md'} and {args.out / 'results.json'}")
     return 0
 

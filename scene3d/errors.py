@@ -9,6 +9,7 @@ in scene3d.
 
 from __future__ import annotations
 
+import reprlib
 from pathlib import Path
 
 
@@ -32,3 +33,15 @@ class InputError(Scene3dError):
 class JobError(Scene3dError):
     """A job that could not finish for a reason outside its input; what was written so
     far is complete, and ``--resume`` goes on from there."""
+
+
+_SHORT_REPR = reprlib.Repr()
+_SHORT_REPR.maxlevel, _SHORT_REPR.maxstring, _SHORT_REPR.maxother = 2, 40, 40
+_SHORT_REPR.maxdict = _SHORT_REPR.maxlist = _SHORT_REPR.maxtuple = _SHORT_REPR.maxset = 4
+
+
+def excerpt(value: object, limit: int = 60) -> str:
+    """A short repr of ``value`` (at most ``limit`` characters, nested and long values elided
+    before they are built), for quoting a bad value in a message."""
+    text = _SHORT_REPR.repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."

@@ -32,9 +32,13 @@ import trimesh
 from scene3d.annotate import Annotation, tight_box, visibility_fraction
 from scene3d.camera import Intrinsics
 from scene3d.composite import Composite
+from scene3d.engines import make_engine
+from scene3d.io.catalog import load_objects
 from scene3d.io.files import staged_dir
 from scene3d.io.folder import write_scene_folder
 from scene3d.objects import ObjectAsset
+from scene3d.scene import Scene
+from scene3d.synth.demo_rooms import SCENES
 from scene3d.synth.rooms import (
     NYU_INTRINSICS,
     OBJECT,
@@ -47,7 +51,14 @@ from scene3d.synth.rooms import (
     cast,
     render_room,
 )
-from scene3d.writers.dataset import DatasetSpec, finish_dataset, write_image
+from scene3d.writers.dataset import (
+    DatasetSpec,
+    EncodedImage,
+    RecordFiles,
+    encode_image,
+    finish_dataset,
+    write_encoded,
+)
 
 GENERATOR = "scene3d.synth.tabletop"
 PAD_PX = 200
@@ -349,44 +360,98 @@ def trace_view(spec: RoomSpec, objects: list[StandingObject], k: Intrinsics = NY
     )
 
 
-def views_of(
-    rooms: dict[str, RoomSpec], count: int, rng: np.random.Generator, prefix: str
-) -> list[TabletopView]:
-    """``count`` tabletop views taken in turn from ``rooms`` (name -> spec), ids
-    ``<prefix>_<room>_<NNN>``."""
-    names = list(rooms)
+@dataclass(frozen=True)
+class ViewTask:
+    """One tabletop view of a demo room, everything about it drawn from ``(seed, index)``: the
+    camera, and the objects standing in it (see ``view_of``). Small, so it crosses to worker
+    processes."""
+
+    room_id: str
+    scene_id: str
+    seed: int
+    index: int
+
+
+def view_of(task: ViewTask) -> tuple[TabletopView, np.random.Generator]:
+    """The task's view of its room (a key of scene3d.synth.demo_rooms.SCENES) and the generator
+    that drew it, to draw the objects with."""
+    rng = np.random.default_rng([task.seed, task.index])
+    return tabletop_view(SCENES[task.room_id](), rng, task.scene_id), rng
+
+
+def view_tasks(room_ids: list[str], count: int, seed: int, prefix: str) -> list[ViewTask]:
+    """``count`` tasks taking the rooms in turn, ids ``<prefix>_<room>_<NNN>`` (room: kitchen, ...)."""
     return [
-        tabletop_view(rooms[names[i % len(names)]], rng, f"{prefix}_{names[i % len(names)]}_{i:03d}")
+        ViewTask(
+            room_ids[i % len(room_ids)],
+            f"{prefix}_{room_ids[i % len(room_ids)].split('_')[1]}_{i:03d}",
+            seed,
+            i,
+        )
         for i in range(count)
     ]
 
 
-def write_backgrounds(views: list[TabletopView], folder: Path) -> list[str]:
-    """The views rendered empty as scene folders ``folder/<scene id>``; their ids."""
-    for view in views:
-        write_scene_folder(render_room(view.spec, GENERATOR), folder / view.spec.scene_id)
-    return [view.spec.scene_id for view in views]
+def render_background(task: ViewTask) -> Scene:
+    """The task's view rendered empty."""
+    view, _ = view_of(task)
+    return render_room(view.spec, GENERATOR)
+
+
+def _no_setup() -> None:
+    """Workers need no set-up: every task carries what it needs."""
+
+
+def write_backgrounds(tasks: list[ViewTask], folder: Path, workers: int = 1) -> list[str]:
+    """The tasks' views rendered empty as scene folders ``folder/<scene id>``; their ids."""
+    engine = make_engine("local", _no_setup, _no_setup, (), workers)
+    try:
+        for scene in engine.imap_unordered(render_background, tasks):
+            write_scene_folder(scene, folder / scene.scene_id)
+    finally:
+        engine.close()
+    return [task.scene_id for task in tasks]
+
+
+@dataclass(frozen=True)
+class FurnishedView:
+    """One image of a test set: its view, the objects drawn for it and how they stand."""
+
+    view: ViewTask
+    asset_names: tuple[str, ...]
+    per_view: int
+    lying: bool
+    dataset: DatasetSpec
+
+
+def render_test_image(task: FurnishedView) -> EncodedImage:
+    """The task's view with its objects standing in it, ray traced and encoded as dataset files."""
+    view, rng = view_of(task.view)
+    objects = stand_objects(view, load_objects(list(task.asset_names)), task.per_view, rng, task.lying)
+    composite = trace_view(view.spec, objects)
+    return encode_image(task.view.index, composite, [task.view.seed, task.view.index], task.dataset)
 
 
 def write_test_set(
-    views: list[TabletopView],
-    assets: list[ObjectAsset],
+    tasks: list[ViewTask],
+    asset_names: tuple[str, ...],
     per_view: int,
-    rng: np.random.Generator,
-    seed: int,
     out: Path,
     lying: bool = False,
-) -> list[Composite]:
-    """A dataset at ``out`` (written whole or not at all): each view with ``per_view`` objects
-    drawn from ``assets`` standing in it, ray traced; returns the composites."""
-    spec = DatasetSpec.for_assets(assets, tuple(v.spec.scene_id for v in views))
-    composites = []
-    with staged_dir(out, overwrite=True) as staging:
-        records = []
-        for index, view in enumerate(views):
-            objects = stand_objects(view, assets, per_view, rng, lying)
-            composite = trace_view(view.spec, objects)
-            records.append(write_image(staging, index, composite, [seed, index], spec))
-            composites.append(composite)
-        finish_dataset(staging, records, spec, assets, f"{GENERATOR}: tabletop views, objects ray traced in")
-    return composites
+    workers: int = 1,
+) -> None:
+    """A dataset at ``out`` (written whole or not at all) of the tasks' views, each with
+    ``per_view`` objects drawn from ``asset_names`` standing in it (lying with ``lying``)."""
+    assets = load_objects(list(asset_names))
+    dataset = DatasetSpec.for_assets(assets, tuple(t.scene_id for t in tasks))
+    engine = make_engine("local", _no_setup, _no_setup, (), workers)
+    try:
+        with staged_dir(out, overwrite=True) as staging:
+            jobs = [FurnishedView(task, asset_names, per_view, lying, dataset) for task in tasks]
+            for encoded in engine.imap_unordered(render_test_image, jobs):
+                write_encoded(staging, encoded)
+            kind = "lying" if lying else "upright"
+            description = f"{GENERATOR}: tabletop views, {kind} objects ray traced in"
+            finish_dataset(staging, RecordFiles(staging, len(tasks)), dataset, assets, description)
+    finally:
+        engine.close()

@@ -1,10 +1,13 @@
 """Detector backends behind one small interface: the default CenterNet, and torchvision's detectors.
 
-A backend builds a model for C categories, gives its training loss on a batch, and detects:
-boxes (K, 4) xywh in input pixels, scores (K,), 0-based labels (K,) per image. torchvision's
-detectors (the RSS 2017 paper's Faster R-CNN and SSD, and their mobile versions) need the
-``train`` extra with torchvision; they are built with ``weights=None`` (nothing is downloaded)
-and can start from a user's weights file.
+A backend builds a model for C categories, gives its training loss on a :class:`Batch` (it makes
+its own targets from the batch's boxes), and detects: boxes (K, 4) xywh in input pixels, scores
+(K,), 0-based labels (K,) per image. torchvision's detectors (the RSS 2017 paper's Faster R-CNN
+and SSD, and their mobile versions) need the ``train`` extra with torchvision; they are built
+with ``weights=None`` (nothing is downloaded) and can start from a user's weights file. They have
+no ignore regions of their own: a batch's ignore regions are greyed out (set to the image's mean
+colour) for them, so an object too hidden to count is neither taught as an object nor as
+background.
 """
 
 from __future__ import annotations
@@ -18,7 +21,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from scene3d.detector import CenterNet, decode, detection_loss
+from scene3d.detection.centernet import CenterNet, decode, detection_loss, make_targets
 from scene3d.errors import InputError
 
 Detections = list[tuple[np.ndarray, np.ndarray, np.ndarray]]
@@ -34,25 +37,55 @@ MODELS = ("centernet", *TORCHVISION_MODELS)
 """Detector names ``scene3d train --model`` takes."""
 
 
+@dataclass(frozen=True, eq=False)
+class Batch:
+    """Training images and their objects.
+
+    Attributes:
+        images: float (N, 3, H, W) in [0, 1].
+        boxes, labels: per image, objects to detect: (K, 4) xywh in input pixels, (K,) 0-based.
+        ignore_boxes, ignore_labels: per image, regions neither object nor background (M, 4), (M,).
+    """
+
+    images: torch.Tensor
+    boxes: list[np.ndarray]
+    labels: list[np.ndarray]
+    ignore_boxes: list[np.ndarray]
+    ignore_labels: list[np.ndarray]
+
+
 class Backend(Protocol):
     def build(self, categories: int) -> nn.Module: ...
 
-    def loss(self, model: nn.Module, batch: dict) -> torch.Tensor: ...
+    def loss(self, model: nn.Module, batch: Batch) -> torch.Tensor: ...
 
     def detect(self, model: nn.Module, images: torch.Tensor) -> Detections: ...
 
 
 @dataclass(frozen=True)
 class CenterNetBackend:
-    """The default: scene3d.detector's CenterNet of the given width."""
+    """The default: scene3d.detection.centernet's CenterNet of the given width."""
 
     width: int = 32
 
     def build(self, categories: int) -> nn.Module:
         return CenterNet(categories, self.width)
 
-    def loss(self, model: nn.Module, batch: dict) -> torch.Tensor:
-        return detection_loss(model(batch["images"]), batch)
+    def loss(self, model: nn.Module, batch: Batch) -> torch.Tensor:
+        outputs = model(batch.images)
+        categories = outputs[0].shape[1]
+        hw = tuple(batch.images.shape[2:])
+        targets = [
+            make_targets(b, lab, categories, hw, ib, il)
+            for b, lab, ib, il in zip(
+                batch.boxes, batch.labels, batch.ignore_boxes, batch.ignore_labels, strict=True
+            )
+        ]
+        stacked = {
+            key: torch.from_numpy(np.stack([getattr(t, key) for t in targets]))
+            for key in ("heatmap", "indices", "size", "offset", "valid", "ignore")
+        }
+        return detection_loss(outputs, stacked)
 
     def detect(self, model: nn.Module, images: torch.Tensor) -> Detections:
         return decode(model(images))
@@ -70,6 +103,16 @@ def _torchvision():
             "--model", f"torchvision's detectors need the train extra (pip install -e '.[train]'): {error}"
         ) from None
     return detection
+
+
+def greyed_out(images: torch.Tensor, regions: list[np.ndarray]) -> torch.Tensor:
+    """``images`` (N, 3, H, W) with each image's regions (M, 4) xywh set to its mean colour."""
+    result = images.clone()
+    for image, boxes in zip(result, regions, strict=True):
+        mean = image.mean(dim=(1, 2), keepdim=True)
+        for x, y, w, h in np.round(boxes).astype(int):
+            image[:, max(y, 0) : y + h, max(x, 0) : x + w] = mean
+    return result
 
 
 @dataclass(frozen=True)
@@ -98,17 +141,18 @@ class TorchvisionBackend:
             model.load_state_dict(matching, strict=False)
         return model
 
-    def loss(self, model: nn.Module, batch: dict) -> torch.Tensor:
+    def loss(self, model: nn.Module, batch: Batch) -> torch.Tensor:
         targets = [
             {
                 "boxes": torch.from_numpy(
-                    np.column_stack([b[:, :2], b[:, :2] + b[:, 2:]]).astype(np.float32)
+                    np.column_stack([b[:, :2], b[:, :2] + b[:, 2:]]).astype(np.float32).reshape(-1, 4)
                 ),
                 "labels": torch.from_numpy(labels + 1),
             }
-            for b, labels in zip(batch["boxes"], batch["labels"], strict=True)
+            for b, labels in zip(batch.boxes, batch.labels, strict=True)
         ]
-        return sum(model(list(batch["images"]), targets).values())
+        images = greyed_out(batch.images, batch.ignore_boxes)
+        return sum(model(list(images), targets).values())
 
     def detect(self, model: nn.Module, images: torch.Tensor) -> Detections:
         found = []

@@ -4,8 +4,10 @@ CenterNet-style (Zhou et al., "Objects as Points", 2019): a fully convolutional 
 predicts, at a quarter of the input resolution, one heatmap per category whose peaks are
 box centres, plus each centre's box size and sub-cell offset. About 1M parameters.
 
-Conventions: images are float tensors (N, 3, H, W) in [0, 1]; boxes are (x, y, w, h) in
-input pixels, COCO style; the output grid cell (i, j) covers input pixels 4j..4j+3, 4i..4i+3.
+Conventions: images are float tensors (N, 3, H, W) in [0, 1] of any size (training crops or
+whole frames); boxes are (x, y, w, h) in input pixels, COCO style; the output grid cell (i, j)
+covers input pixels 4j..4j+3, 4i..4i+3. Ignore regions (crowd boxes, objects too hidden to
+count) are left out of the heatmap loss: no peak there, and no penalty for finding one.
 """
 
 from __future__ import annotations
@@ -94,7 +96,8 @@ class Targets:
     """Training targets of one image at output resolution (h, w) for C categories, K boxes at most.
 
     heatmap: (C, h, w) float32 Gaussian peaks; indices: (K,) int64 flat cell of each centre;
-    size, offset: (K, 2) float32 in cells; valid: (K,) float32, 1 for a real box.
+    size, offset: (K, 2) float32 in cells; valid: (K,) float32, 1 for a real box;
+    ignore: (C, h, w) float32, 1 on the cells an ignore region of that category covers.
     """
 
     heatmap: np.ndarray
@@ -102,6 +105,7 @@ class Targets:
     size: np.ndarray
     offset: np.ndarray
     valid: np.ndarray
+    ignore: np.ndarray
 
 
 def make_targets(
@@ -109,10 +113,19 @@ def make_targets(
     labels: np.ndarray,
     categories: int,
     input_hw: tuple[int, int],
+    ignore_xywh: np.ndarray | None = None,
+    ignore_labels: np.ndarray | None = None,
     max_boxes: int = 64,
 ) -> Targets:
-    """Targets for boxes (N, 4) in input pixels with 0-based labels (N,)."""
-    h, w = input_hw[0] // STRIDE, input_hw[1] // STRIDE
+    """Targets for boxes (N, 4) in input pixels with 0-based labels (N,), and ignore regions
+    (M, 4) with their labels (M,)."""
+    h, w = -(-input_hw[0] // STRIDE), -(-input_hw[1] // STRIDE)
+    ignore = np.zeros((categories, h, w), np.float32)
+    if ignore_xywh is not None:
+        for (x, y, bw, bh), label in zip(ignore_xywh, ignore_labels, strict=True):
+            c0, r0 = max(0, int(np.floor(x / STRIDE))), max(0, int(np.floor(y / STRIDE)))
+            c1, r1 = int(np.ceil((x + bw) / STRIDE)), int(np.ceil((y + bh) / STRIDE))
+            ignore[label, r0:r1, c0:c1] = 1.0
     heatmap = np.zeros((categories, h, w), np.float32)
     indices = np.zeros(max_boxes, np.int64)
     size = np.zeros((max_boxes, 2), np.float32)
@@ -132,15 +145,22 @@ def make_targets(
         size[k] = (cw, ch)
         offset[k] = centre - cell
         valid[k] = 1.0
-    return Targets(heatmap, indices, size, offset, valid)
+    return Targets(
+        heatmap, indices, size, offset, valid, np.where(heatmap > 0, 0.0, ignore).astype(np.float32)
+    )
 
 
-def focal_loss(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-    """CenterNet's penalty-reduced focal loss (alpha 2, beta 4), per positive location."""
+def focal_loss(
+    logits: torch.Tensor, target: torch.Tensor, ignore: torch.Tensor | None = None
+) -> torch.Tensor:
+    """CenterNet's penalty-reduced focal loss (alpha 2, beta 4), per positive location; cells
+    where ``ignore`` is 1 add nothing."""
     prob = torch.sigmoid(logits).clamp(1e-4, 1 - 1e-4)
     positive = target.eq(1).float()
     positive_loss = -torch.log(prob) * (1 - prob) ** 2 * positive
     negative_loss = -torch.log(1 - prob) * prob**2 * (1 - target) ** 4 * (1 - positive)
+    if ignore is not None:
+        negative_loss = negative_loss * (1 - ignore)
     return (positive_loss.sum() + negative_loss.sum()) / positive.sum().clamp(min=1.0)
 
 
@@ -159,11 +179,11 @@ def detection_loss(
     boxes = valid.sum().clamp(min=1.0)
     size_loss = (torch.abs(_gather(size, batch["indices"]) - batch["size"]) * valid).sum() / boxes
     offset_loss = (torch.abs(_gather(offset, batch["indices"]) - batch["offset"]) * valid).sum() / boxes
-    return focal_loss(heat, batch["heatmap"]) + 0.1 * size_loss + offset_loss
+    return focal_loss(heat, batch["heatmap"], batch.get("ignore")) + 0.1 * size_loss + offset_loss
 
 
 def decode(
-    outputs: tuple[torch.Tensor, torch.Tensor, torch.Tensor], top_k: int = 50
+    outputs: tuple[torch.Tensor, torch.Tensor, torch.Tensor], top_k: int = 100
 ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """Per image: boxes (K, 4) xywh in input pixels, scores (K,), 0-based labels (K,)."""
     heat, size, offset = outputs

@@ -1,0 +1,197 @@
+"""Training detectors on COCO datasets, and their checkpoints.
+
+A model is trained for ``iterations`` batches of ``batch`` augmented crops (see
+scene3d.detection.data) with AdamW and a cosine decay; everything random comes from ``seed``,
+so the same seed gives the same losses. A checkpoint (``model.pt``) holds the weights, the
+category names and the training parameters; ``training.json`` beside it the loss of every
+iteration, the time taken, and a fingerprint of what was trained on, so an experiment can
+reuse a model already trained on the same data with the same settings.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import hashlib
+import io
+import json
+import pickle
+import time
+import warnings
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+from tqdm import tqdm
+
+from scene3d.detection.backends import Backend, Batch, backend
+from scene3d.detection.data import (
+    AugmentParams,
+    DetectionSet,
+    concatenate,
+    dataset_categories,
+    read_detection_set,
+    training_batch,
+)
+from scene3d.errors import InputError
+from scene3d.io.files import json_bytes, write_bytes_atomic
+from scene3d.settings import from_mapping
+
+
+@dataclass(frozen=True)
+class TrainParams:
+    """Training budget, optimiser, detector and augmentation.
+
+    Attributes:
+        iterations, batch: the budget, ``iterations`` batches of ``batch`` crops.
+        lr, weight_decay: AdamW's, with a cosine decay of the learning rate to 0.
+        seed: seeds every random draw (weights, batches, augmentation).
+        model: a scene3d.detection.backends name; ``width`` is CenterNet's channel width.
+        init_weights: a weights file a torchvision detector starts from.
+        augment: the training augmentation, and with it the input size.
+    """
+
+    iterations: int = 2000
+    batch: int = 8
+    lr: float = 2e-3
+    weight_decay: float = 1e-4
+    seed: int = 0
+    model: str = "centernet"
+    width: int = 32
+    init_weights: str | None = None
+    augment: AugmentParams = field(default_factory=AugmentParams)
+
+    def backend(self) -> Backend:
+        return backend(self.model, self.width, self.init_weights)
+
+
+def train(data: DetectionSet, params: TrainParams, progress: bool = False) -> tuple[nn.Module, list[float]]:
+    """Train the params' detector on ``data``; return it and the loss of every iteration."""
+    if not data.images:
+        raise InputError("training set", "has no images")
+    torch.manual_seed(params.seed)
+    rng = np.random.default_rng(params.seed)
+    torch.set_flush_denormal(True)  # denormals slowed training down over time on this CPU
+    detector = params.backend()
+    model = detector.build(len(data.categories))
+    optimiser = torch.optim.AdamW(model.parameters(), lr=params.lr, weight_decay=params.weight_decay)
+    schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimiser, params.iterations)
+    losses = []
+    model.train()
+
+    def next_batch() -> Batch:
+        return training_batch(data, rng.integers(len(data.images), size=params.batch), rng, params.augment)
+
+    # the next batch is made in a thread while the model trains on this one (one producer, so
+    # the batches and the random draws come in the same order as without it)
+    with concurrent.futures.ThreadPoolExecutor(1) as producer:
+        upcoming = producer.submit(next_batch)
+        for iteration in tqdm(range(params.iterations), unit="batch", disable=not progress):
+            batch = upcoming.result()
+            if iteration + 1 < params.iterations:
+                upcoming = producer.submit(next_batch)
+            losses.append(_step(detector, model, optimiser, batch))
+            schedule.step()
+    return model, losses
+
+
+def _step(detector: Backend, model: nn.Module, optimiser: torch.optim.Optimizer, batch: Batch) -> float:
+    """One optimiser step on ``batch``; its loss."""
+    loss = detector.loss(model, batch)
+    optimiser.zero_grad()
+    loss.backward()
+    optimiser.step()
+    return float(loss.detach())
+
+
+def save_model(model: nn.Module, categories: tuple[str, ...], params: TrainParams, path: Path) -> None:
+    """A checkpoint: weights, categories and training parameters."""
+    buffer = io.BytesIO()
+    torch.save(
+        {"state": model.state_dict(), "categories": list(categories), "params": asdict(params)}, buffer
+    )
+    write_bytes_atomic(Path(path), buffer.getvalue())
+
+
+@dataclass(frozen=True, eq=False)
+class TrainedModel:
+    """A detector ready to detect: the network, its backend and the category names it knows."""
+
+    network: nn.Module
+    backend: Backend
+    categories: tuple[str, ...]
+
+
+def load_model(path: Path) -> TrainedModel:
+    """A checkpoint written by save_model; InputError if it is not one."""
+    try:
+        with warnings.catch_warnings():  # torch warns about what it cannot read, then raises
+            warnings.simplefilter("ignore")
+            saved = torch.load(Path(path), map_location="cpu", weights_only=True)
+        params = from_mapping(TrainParams, {**saved["params"], "init_weights": None}, str(path))
+        detector = params.backend()
+        model = detector.build(len(saved["categories"]))
+        model.load_state_dict(saved["state"])
+    except (OSError, RuntimeError, KeyError, TypeError, EOFError, pickle.UnpicklingError) as error:
+        raise InputError(path, f"is not a scene3d detector checkpoint ({type(error).__name__})") from None
+    return TrainedModel(model.eval(), detector, tuple(saved["categories"]))
+
+
+def fingerprint(params: TrainParams, sources: list[str], folders: list[Path]) -> str:
+    """A hash of what decides a trained model: the parameters, how its training set was made
+    (``sources``) and the annotation files of the ``folders`` it came from."""
+    digest = hashlib.sha256(json_bytes({"params": asdict(params), "sources": sources}))
+    for folder in folders:
+        digest.update(hashlib.sha256((Path(folder) / "coco.json").read_bytes()).digest())
+    return digest.hexdigest()
+
+
+def reusable(out: Path, print_: str) -> bool:
+    """Whether ``out`` holds a model trained with fingerprint ``print_`` (see ``fingerprint``)."""
+    log = out / "training.json"
+    if not (log.is_file() and (out / "model.pt").is_file()):
+        return False
+    try:
+        return json.loads(log.read_text()).get("fingerprint") == print_
+    except (OSError, ValueError):
+        return False
+
+
+def train_and_save(
+    data: DetectionSet,
+    out: Path,
+    params: TrainParams,
+    sources: list[str],
+    progress: bool,
+    print_: str | None = None,
+) -> dict:
+    """Train on ``data``; write ``out/model.pt`` and ``out/training.json`` (with the fingerprint
+    ``print_`` if given); return the log."""
+    start = time.perf_counter()
+    model, losses = train(data, params, progress=progress)
+    seconds = time.perf_counter() - start
+    save_model(model, data.categories, params, out / "model.pt")
+    log = {
+        "train": sources,
+        "images": len(data.images),
+        "categories": list(data.categories),
+        "params": asdict(params),
+        "fingerprint": print_,
+        "loss_first_10": float(np.mean(losses[:10])),
+        "loss_last_10": float(np.mean(losses[-10:])),
+        "losses": [round(v, 5) for v in losses],
+        "seconds": round(seconds, 1),
+        "seconds_per_iteration": round(seconds / params.iterations, 4),
+    }
+    write_bytes_atomic(out / "training.json", json_bytes(log))
+    return log
+
+
+def run_training(
+    train_folders: list[Path], out: Path, params: TrainParams, progress: bool | None = None
+) -> dict:
+    """Train on the union of COCO folders; write ``out/model.pt`` and ``out/training.json``."""
+    categories = dataset_categories(train_folders)
+    data = concatenate([read_detection_set(folder, categories) for folder in train_folders])
+    return train_and_save(data, out, params, [str(f) for f in train_folders], bool(progress))
