@@ -1,12 +1,20 @@
-"""Command line: a thin layer over the Python API. Input problems print one line and exit 2."""
+"""Command line: a thin layer over the Python API. Input problems print one line and exit 2.
+
+SIGINT, SIGTERM and SIGHUP stop a command the same way: every cleanup runs (staging
+folders are removed, workers are stopped), one line says so, and the exit status is
+128 + the signal (130, 143, 129).
+"""
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
+import signal
 import sys
-from collections.abc import Iterable
+import threading
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import NoReturn
 
@@ -21,15 +29,23 @@ from scene3d.detection.data import AugmentParams
 from scene3d.detection.evaluate import run_evaluation
 from scene3d.detection.experiment import difference_markdown, read_experiment, run_experiment, table_markdown
 from scene3d.detection.train import TrainParams, run_training
-from scene3d.engines import ENGINES
-from scene3d.errors import InputError, Scene3dError
-from scene3d.generate import JobConfig, generate, make_config, read_config
+from scene3d.engines import ENGINES, STOP_SIGNALS
+from scene3d.errors import InputError, Interrupted, JobError, Scene3dError, one_line
+from scene3d.generate import (
+    JobConfig,
+    expand_scenes,
+    generate,
+    input_folders,
+    make_config,
+    read_config,
+    writes_in_place,
+)
 from scene3d.io import catalog, nyu_labeled
 from scene3d.io.fetch import NYU_LABELED_URL, download
-from scene3d.io.files import check_output_dir, json_bytes, staged_dir, write_bytes_atomic
+from scene3d.io.files import check_apart, check_output_dir, json_bytes, staged_dir, write_member
 from scene3d.io.images import encode_png
 from scene3d.io.nyu_raw import read_nyu_raw
-from scene3d.io.objects import UNITS_M, UP_AXES, import_crop, import_mesh
+from scene3d.io.objects import UNITS_M, UP_AXES, import_crop, import_mesh, import_notes
 from scene3d.io.sunrgbd import read_sunrgbd_frame
 from scene3d.io.tum import TUM_INTRINSICS, read_tum_pair, read_tum_sequence
 from scene3d.pipeline import analyse_scene
@@ -45,6 +61,19 @@ def _positive_int(text: str) -> int:
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
     return value
+
+
+def _seed(text: str) -> int:
+    value = int(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be 0 or more, got {value}")
+    return value
+
+
+def _path(text: str) -> Path:
+    if not text:
+        raise argparse.ArgumentTypeError("must not be empty")
+    return Path(text)
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -132,7 +161,7 @@ def _add_composite_options(parser: argparse.ArgumentParser) -> None:
         dest="method",
         help="3d (default: the compositor) or a 2D baseline variant such as SP-BL-SS (see `compare`)",
     )
-    parser.add_argument("--seed", type=int, help="random seed; image i uses the seed (SEED, i) (default 0)")
+    parser.add_argument("--seed", type=_seed, help="random seed; image i uses the seed (SEED, i) (default 0)")
     parser.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
 
 
@@ -166,7 +195,7 @@ def _add_place(commands) -> None:
         "soda_can means all its texture variants (default soda_can)",
     )
     place.add_argument("--images", type=_positive_int, default=1, help="composites to make (default 1)")
-    place.add_argument("--out", type=Path, required=True, help="output folder (must not exist, or be empty)")
+    place.add_argument("--out", type=_path, required=True, help="output folder (must not exist, or be empty)")
     place.add_argument(
         "--no-compare",
         action="store_false",
@@ -200,7 +229,7 @@ def _add_compare(commands) -> None:
         "--assets", default="soda_can,mug,cereal_box,bowl,bottle", help="comma-separated object names"
     )
     compare.add_argument(
-        "--out", type=Path, required=True, help="output folder (must not exist, or be empty)"
+        "--out", type=_path, required=True, help="output folder (must not exist, or be empty)"
     )
     _add_variants_option(compare)
     _add_composite_options(compare)
@@ -210,7 +239,7 @@ def _add_generate(commands) -> None:
     generate = commands.add_parser(
         "generate", help="make a dataset over many scenes, in parallel and resumable (see --config)"
     )
-    generate.add_argument("--config", type=Path, help="YAML job file with any of the settings below")
+    generate.add_argument("--config", type=_path, help="YAML job file with any of the settings below")
     generate.add_argument(
         "--scenes", help="comma-separated scene ids, folders or patterns such as 'nyu_kitchen_*'"
     )
@@ -219,7 +248,7 @@ def _add_generate(commands) -> None:
     generate.add_argument(
         "--per-image", type=_positive_int, dest="objects_per_image", help="objects per composite (default 4)"
     )
-    generate.add_argument("--out", type=Path, required=True, help="output folder")
+    generate.add_argument("--out", type=_path, required=True, help="output folder")
     generate.add_argument("--workers", type=_positive_int, default=1, help="worker processes (default 1)")
     generate.add_argument(
         "--engine",
@@ -240,13 +269,13 @@ def _add_train(commands) -> None:
     train.add_argument(
         "--train", required=True, help="comma-separated COCO dataset folders (their union is used)"
     )
-    train.add_argument("--out", type=Path, required=True, help="run folder: model.pt and training.json")
+    train.add_argument("--out", type=_path, required=True, help="run folder: model.pt and training.json")
     train.add_argument(
         "--iterations", type=_positive_int, default=defaults.iterations, help="batches to train on"
     )
     train.add_argument("--batch", type=_positive_int, default=defaults.batch, help="images per batch")
     train.add_argument("--lr", type=float, default=defaults.lr, help="AdamW learning rate (cosine decay)")
-    train.add_argument("--seed", type=int, default=defaults.seed, help="seed of all training randomness")
+    train.add_argument("--seed", type=_seed, default=defaults.seed, help="seed of all training randomness")
     train.add_argument(
         "--model",
         choices=MODELS,
@@ -268,17 +297,17 @@ def _add_train(commands) -> None:
     )
     train.add_argument("--overwrite", action="store_true", help="replace an existing run folder")
     evaluate = commands.add_parser("evaluate", help="COCO mAP of a trained detector on a COCO folder")
-    evaluate.add_argument("--model", type=Path, required=True, help="a model.pt written by `scene3d train`")
-    evaluate.add_argument("--test", type=Path, required=True, help="COCO dataset folder to evaluate on")
-    evaluate.add_argument("--out", type=Path, help="folder for detections.json and metrics.json")
+    evaluate.add_argument("--model", type=_path, required=True, help="a model.pt written by `scene3d train`")
+    evaluate.add_argument("--test", type=_path, required=True, help="COCO dataset folder to evaluate on")
+    evaluate.add_argument("--out", type=_path, help="folder for detections.json and metrics.json")
     evaluate.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
     experiment = commands.add_parser(
         "experiment",
         help="the paper's protocols (synthetic -> test, + X% real, synthetic -> synthetic) and table",
     )
-    experiment.add_argument("--config", type=Path, required=True, help="experiment YAML (see README)")
+    experiment.add_argument("--config", type=_path, required=True, help="experiment YAML (see README)")
     experiment.add_argument(
-        "--out", type=Path, required=True, help="folder for the models, results.json, table.md"
+        "--out", type=_path, required=True, help="folder for the models, results.json, table.md"
     )
     experiment.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
     experiment.add_argument(
@@ -293,7 +322,9 @@ def _add_planes(commands) -> None:
         "planes", help="find gravity and support surfaces; write a JSON summary and a picture"
     )
     planes.add_argument("--scene", required=True, help="scene id or scene folder")
-    planes.add_argument("--out", type=Path, required=True, help="output folder (must not exist, or be empty)")
+    planes.add_argument(
+        "--out", type=_path, required=True, help="output folder (must not exist, or be empty)"
+    )
     planes.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
 
 
@@ -308,30 +339,30 @@ def _add_scenes(commands) -> None:
     importer = commands.add_parser("import", help="import scenes into the catalog")
     formats = importer.add_subparsers(dest="format", required=True)
     folder = formats.add_parser("folder", help="a scene folder (scene.json + colour + depth)")
-    folder.add_argument("path", type=Path)
+    folder.add_argument("path", type=_path)
     folder.add_argument("--id", required=True, dest="scene_id")
     labeled = formats.add_parser(
         "nyu-labeled", help="NYU Depth v2 nyu_depth_v2_labeled.mat (ids nyu_<type>_NNNN)"
     )
-    labeled.add_argument("path", type=Path)
+    labeled.add_argument("path", type=_path)
     labeled.add_argument("--inpainted-depth", action="store_true", help="use the in-painted depths, not raw")
     raw = formats.add_parser("nyu-raw", help="an NYU raw Kinect dump pair (PPM colour + PGM disparity)")
-    raw.add_argument("rgb", type=Path)
-    raw.add_argument("depth", type=Path)
+    raw.add_argument("rgb", type=_path)
+    raw.add_argument("depth", type=_path)
     raw.add_argument("--id", required=True, dest="scene_id")
     tum = formats.add_parser("tum", help="a TUM RGB-D sequence folder (rgb.txt, depth.txt) or one pair")
-    tum.add_argument("path", type=Path, help="sequence folder, or a colour PNG with --depth")
-    tum.add_argument("--depth", type=Path, help="the depth PNG of a single pair")
+    tum.add_argument("path", type=_path, help="sequence folder, or a colour PNG with --depth")
+    tum.add_argument("--depth", type=_path, help="the depth PNG of a single pair")
     tum.add_argument("--id", dest="scene_id", help="the id of a single pair")
     tum.add_argument("--camera", choices=sorted(TUM_INTRINSICS), default="default", help="TUM calibration")
     sun = formats.add_parser("sunrgbd", help="a SUN RGB-D frame folder (image/, depth/, intrinsics.txt)")
-    sun.add_argument("path", type=Path)
+    sun.add_argument("path", type=_path)
     for parser in (folder, labeled, raw, tum, sun):
         parser.add_argument("--overwrite", action="store_true", help="replace scenes with the same ids")
 
     fetch = commands.add_parser("fetch", help="download a public dataset, then import it")
     fetch.add_argument("dataset", choices=["nyu-labeled"])
-    fetch.add_argument("--to", type=Path, help="download folder (default: DATA_DIR/downloads)")
+    fetch.add_argument("--to", type=_path, help="download folder (default: DATA_DIR/downloads)")
     fetch.add_argument("--url", default=os.environ.get("SCENE3D_NYU_LABELED_URL", NYU_LABELED_URL))
 
 
@@ -346,12 +377,12 @@ def _add_objects(commands) -> None:
         dest="kind", required=True
     )
     mesh = kinds.add_parser("mesh", help="a textured OBJ, GLB/glTF or PLY mesh")
-    mesh.add_argument("path", type=Path)
+    mesh.add_argument("path", type=_path)
     mesh.add_argument("--unit", required=True, choices=list(UNITS_M), help="the unit the mesh is written in")
     mesh.add_argument("--up", default="z", choices=list(UP_AXES), help="the mesh's up axis (default z)")
     crop = kinds.add_parser("crop", help="a photographed crop and its mask (BigBird: JPEG + PBM)")
-    crop.add_argument("path", type=Path, help="the colour image")
-    crop.add_argument("--mask", type=Path, required=True, help="the object mask image")
+    crop.add_argument("path", type=_path, help="the colour image")
+    crop.add_argument("--mask", type=_path, required=True, help="the object mask image")
     crop.add_argument("--height-m", type=float, required=True, help="the object's real height in metres")
     crop.add_argument(
         "--mask-object",
@@ -376,7 +407,7 @@ class _OneLineParser(argparse.ArgumentParser):
 def _parser() -> argparse.ArgumentParser:
     parser = _OneLineParser(prog="scene3d", description=__doc__)
     parser.add_argument("--version", action="version", version=f"scene3d {__version__}")
-    parser.add_argument("--data-dir", type=Path, help="data folder for imported scenes and objects")
+    parser.add_argument("--data-dir", type=_path, help="data folder for imported scenes and objects")
     commands = parser.add_subparsers(dest="command", required=True)
     _add_place(commands)
     _add_generate(commands)
@@ -440,10 +471,16 @@ def _comparison(config: JobConfig, variants: list[Variant], out: Path, data: Pat
         )
 
 
+def _job_inputs(config: JobConfig, data: Path | None) -> list[Path]:
+    """The scene and object folders a job reads."""
+    return input_folders(expand_scenes(config.scenes, data), config.assets, data)
+
+
 def _place(args: argparse.Namespace) -> int:
     check_output_dir(args.out, args.overwrite)
     values = {"scenes": [args.scene], "assets": _split(args.assets), "images": args.images}
     config = make_config(_config_values(args, {**values, "objects_per_image": args.objects}), "command line")
+    check_apart(args.out, _job_inputs(config, args.data_dir))
     variants = _variants(args.variants) if args.compare else []
     with staged_dir(args.out, args.overwrite) as staging:
         summary = generate(config, staging, overwrite=True, data=args.data_dir)
@@ -461,6 +498,7 @@ def _compare(args: argparse.Namespace) -> int:
     check_output_dir(args.out, args.overwrite)
     values = {"scenes": [args.scene], "assets": _split(args.assets), "images": args.images}
     config = make_config(_config_values(args, {**values, "objects_per_image": args.objects}), "command line")
+    check_apart(args.out, _job_inputs(config, args.data_dir))
     variants = _variants(args.variants)
     with staged_dir(args.out, args.overwrite) as staging:
         _comparison(config, variants, staging, args.data_dir)
@@ -471,22 +509,37 @@ def _compare(args: argparse.Namespace) -> int:
 def _generate(args: argparse.Namespace) -> int:
     base = read_config(args.config) if args.config else {}
     config = make_config(_config_values(args, base), str(args.config or "command line"))
-    summary = generate(
-        config,
-        args.out,
-        args.workers,
-        args.resume,
-        args.overwrite,
-        args.data_dir,
-        engine=args.engine,
-        address=args.address,
-    )
+    if args.config:
+        check_apart(args.out, [args.config])
+    in_place = writes_in_place(args.out, args.resume, args.overwrite)
+    try:
+        summary = generate(
+            config,
+            args.out,
+            args.workers,
+            args.resume,
+            args.overwrite,
+            args.data_dir,
+            engine=args.engine,
+            address=args.address,
+        )
+    except (JobError, Interrupted) as error:
+        if not in_place:
+            hint = f"{args.out} is as it was"
+        elif (args.out / "job.json").is_file():
+            hint = "what is written is complete, --resume finishes the job"
+        else:
+            hint = "nothing was written; run the command again"
+        if isinstance(error, JobError):
+            raise JobError(error.where, f"{error.reason}; {hint}") from None
+        raise Interrupted(error.signum, hint) from None
     _report(summary, args.out)
     return 0
 
 
 def _train(args: argparse.Namespace) -> int:
     folders = [Path(f) for f in _split(args.train)]
+    check_apart(args.out, [*folders, *([Path(args.init_weights)] if args.init_weights else [])])
     params = TrainParams(
         iterations=args.iterations,
         batch=args.batch,
@@ -510,6 +563,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     if args.out is None:
         evaluation = run_evaluation(args.model, args.test)
     else:
+        check_apart(args.out, [args.model, args.test])
         with staged_dir(args.out, args.overwrite) as staging:
             evaluation = run_evaluation(args.model, args.test, staging)
     per = ", ".join(f"{name} {ap:.3f}" for name, ap in evaluation.per_category_ap50.items())
@@ -519,6 +573,16 @@ def _evaluate(args: argparse.Namespace) -> int:
 
 def _experiment(args: argparse.Namespace) -> int:
     experiment = read_experiment(args.config)
+    check_apart(
+        args.out,
+        [
+            args.config,
+            *experiment.train_sets.values(),
+            *experiment.tests.values(),
+            *experiment.synthetic_tests.values(),
+            *([experiment.real_train] if experiment.real_train is not None else []),
+        ],
+    )
     if args.resume:
         if not args.out.is_dir():
             raise InputError(args.out, "no such folder, so there is no experiment to resume")
@@ -533,12 +597,13 @@ def _experiment(args: argparse.Namespace) -> int:
 
 def _planes(args: argparse.Namespace) -> int:
     check_output_dir(args.out, args.overwrite)
+    check_apart(args.out, [catalog.resolve_scene(args.scene, args.data_dir)])
     scene = catalog.load_scene(args.scene, args.data_dir)
     geometry = analyse_scene(scene)
     summary = planes_summary(scene, geometry)
     with staged_dir(args.out, args.overwrite) as staging:
-        write_bytes_atomic(staging / "planes.json", json_bytes(summary))
-        write_bytes_atomic(staging / "planes.png", encode_png(draw_planes(scene, geometry)))
+        write_member(staging, "planes.json", json_bytes(summary))
+        write_member(staging, "planes.png", encode_png(draw_planes(scene, geometry)))
     described = ", ".join(
         f"{s['label'] or s['kind']} {s['area_m2']:.2f} m2"
         + ("" if s["height_above_floor_m"] is None else f" at {s['height_above_floor_m']:.2f} m")
@@ -657,9 +722,30 @@ def _objects(args: argparse.Namespace) -> int:
             args.path, args.mask, args.height_m, name, args.category, args.mask_object, not args.no_refine
         )
         source = {"image": str(args.path), "mask": str(args.mask), "refined": not args.no_refine}
+    notes = import_notes(asset)
     target = catalog.import_object(asset, source, args.data_dir, args.overwrite)
     print(f"imported {asset.name} ({asset.category}, {asset.height_m:.3f} m tall) into {target}")
+    for note in notes:
+        print(f"scene3d: note: {note}", file=sys.stderr)
     return 0
+
+
+def _stop(signum: int, frame: object) -> NoReturn:
+    raise Interrupted(signum)
+
+
+@contextlib.contextmanager
+def _stop_signals_raise() -> Iterator[None]:
+    """In the block, SIGINT, SIGTERM and SIGHUP raise Interrupted (in the main thread)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {signum: signal.signal(signum, _stop) for signum in STOP_SIGNALS}
+    try:
+        yield
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -668,6 +754,12 @@ def main(argv: list[str] | None = None) -> int:
         args = _parser().parse_args(argv)
     except SystemExit as done:  # --help, --version, or a mistake already reported in one line
         return int(done.code or 0)
+    with _stop_signals_raise():
+        return _run(args)
+
+
+def _run(args: argparse.Namespace) -> int:
+    """The command ``args`` names; its exit status, and one line on stderr for a failure."""
     handlers = {
         "place": _place,
         "generate": _generate,
@@ -684,14 +776,14 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return handlers[args.command](args)
     except Scene3dError as error:
-        print(f"scene3d: error: {error}", file=sys.stderr)
+        print(f"scene3d: error: {one_line(str(error), sys.maxsize)}", file=sys.stderr)
         return 2 if isinstance(error, InputError) else 1
-    except KeyboardInterrupt:
-        hint = (
-            "; what is written is complete, --resume finishes the job" if args.command == "generate" else ""
-        )
-        print(f"scene3d: interrupted{hint}", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as error:  # Interrupted, or a Ctrl-C that came before the handler was set
+        signum = error.signum if isinstance(error, Interrupted) else signal.SIGINT
+        name = "" if signum == signal.SIGINT else f" by {signal.Signals(signum).name}"
+        hint = f"; {error.hint}" if isinstance(error, Interrupted) and error.hint else ""
+        print(f"scene3d: interrupted{name}{hint}", file=sys.stderr)
+        return 128 + signum
 
 
 if __name__ == "__main__":

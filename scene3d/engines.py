@@ -7,6 +7,11 @@ so a worker never leaves a file behind. A worker that dies (killed, out of memor
 replaced and its unfinished tasks run again, up to ``retries`` times. Results arrive in
 any order, so a task's result must depend on the task alone.
 
+Stopping: local worker processes ignore SIGINT, SIGTERM and SIGHUP (a terminal, ``timeout``
+or a batch system may send them to the whole process group); the caller, which handles
+them, kills its workers. A worker also dies with the caller if that is killed outright
+(Linux's parent-death signal; a watchdog thread elsewhere), so none outlives its job.
+
 Ray is imported only by :class:`RayEngine` (the ``ray`` extra); the local engines need
 nothing beyond the standard library.
 """
@@ -15,10 +20,14 @@ from __future__ import annotations
 
 import concurrent.futures
 import contextlib
+import ctypes
 import itertools
 import multiprocessing
+import os
 import signal
+import sys
 import threading
+import time
 import uuid
 from collections.abc import Callable, Iterator
 from concurrent.futures.process import BrokenProcessPool
@@ -31,6 +40,10 @@ ENGINES = ("local", "ray")
 
 IN_FLIGHT_PER_WORKER = 4
 """Tasks handed out ahead per worker: keeps workers busy while bounding held results."""
+
+STOP_SIGNALS = frozenset({signal.SIGINT, signal.SIGTERM, signal.SIGHUP})
+"""The signals that stop a job (the caller handles them; local workers ignore them)."""
+_PR_SET_PDEATHSIG = 1
 
 
 class Engine(Protocol):
@@ -67,18 +80,42 @@ class InProcessEngine:
 
 
 @contextlib.contextmanager
-def _interrupts_ignored() -> Iterator[None]:
-    """Ignore Ctrl-C (SIGINT) in this process for the block. Worker processes started in it
-    inherit the ignoring for good: a terminal's Ctrl-C reaches the whole process group, and
-    the caller, which gets it, stops the workers itself (so none prints its own traceback)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+def _stop_signals_blocked() -> Iterator[None]:
+    """Hold back STOP_SIGNALS in this thread for the block (one that arrives meanwhile is
+    delivered after it). A worker process started in the block starts with them blocked,
+    until _worker_setup ignores them: none dies of, or prints a traceback for, a signal
+    sent to the whole process group."""
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, previous)
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+
+def _watch_parent(parent: int) -> None:
+    """Exit this process as soon as its parent ``parent`` is gone (polling)."""
+    while os.getppid() == parent:
+        time.sleep(0.5)
+    os._exit(1)
+
+
+def _die_with_parent(parent: int) -> None:
+    """Make this worker process die when ``parent`` (the caller) does, even by SIGKILL."""
+    if sys.platform.startswith("linux"):
+        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
+        if os.getppid() != parent:  # it died before the signal was armed
+            os._exit(1)
+    else:
+        threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
+
+
+def _worker_setup(parent: int, initializer: Callable, initargs: tuple) -> None:
+    """A local worker process's start: ignore STOP_SIGNALS, die with ``parent``, then set up."""
+    for signum in STOP_SIGNALS:
+        signal.signal(signum, signal.SIG_IGN)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
+    _die_with_parent(parent)
+    initializer(*initargs)
 
 
 class _NumberedEngine:
@@ -106,7 +143,10 @@ class ProcessEngine(_NumberedEngine):
 
     def _start(self) -> concurrent.futures.ProcessPoolExecutor:
         return concurrent.futures.ProcessPoolExecutor(
-            self.workers, multiprocessing.get_context("spawn"), self.initializer, self.initargs
+            self.workers,
+            multiprocessing.get_context("spawn"),
+            _worker_setup,
+            (os.getpid(), self.initializer, self.initargs),
         )
 
     def _run(self, function: Callable, numbered: list[tuple[int, Any]]) -> Iterator[tuple[int, Any]]:
@@ -118,7 +158,7 @@ class ProcessEngine(_NumberedEngine):
             while waiting and len(running) < self.workers * IN_FLIGHT_PER_WORKER and broken is None:
                 number, task = waiting.pop()
                 try:
-                    with _interrupts_ignored():  # a submit may start a worker process
+                    with _stop_signals_blocked():  # a submit may start a worker process
                         running[self.pool.submit(function, task)] = (number, task)
                 except BrokenProcessPool as error:
                     waiting.append((number, task))
@@ -148,9 +188,9 @@ class ProcessEngine(_NumberedEngine):
         self.pool = self._start()
 
     def close(self, abort: bool = False) -> None:
-        if abort:
-            for process in list(getattr(self.pool, "_processes", {}).values()):
-                process.terminate()
+        if abort:  # workers ignore SIGTERM, and hold nothing worth a clean exit
+            for process in list((getattr(self.pool, "_processes", None) or {}).values()):
+                process.kill()
         self.pool.shutdown(wait=True, cancel_futures=abort)
 
 

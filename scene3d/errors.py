@@ -45,3 +45,24 @@ def excerpt(value: object, limit: int = 60) -> str:
     before they are built), for quoting a bad value in a message."""
     text = _SHORT_REPR.repr(value)
     return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+class Interrupted(KeyboardInterrupt):
+    """The process was asked to stop by a signal (SIGINT, SIGTERM or SIGHUP): raised in the
+    main thread so that every ``finally`` and cleanup runs; the exit status is 128 + signal.
+    ``hint`` says what the interrupted command left (empty: nothing worth saying)."""
+
+    def __init__(self, signum: int, hint: str = "") -> None:
+        self.signum, self.hint = signum, hint
+        super().__init__(signum)
+
+    def __reduce__(self) -> tuple:
+        return (type(self), (self.signum, self.hint))
+
+
+def one_line(text: str, limit: int = 200) -> str:
+    """``text`` with its line breaks (and the spaces around them) turned into single spaces
+    and cut to at most ``limit`` characters, for a message that must stay one short line
+    whatever it quotes (a library's error text, say)."""
+    text = " ".join(part.strip() for part in text.splitlines() if part.strip())
+    return text if len(text) <= limit else text[: limit - 3] + "..."

@@ -1,9 +1,15 @@
 """Dataset generation: many composites over many scenes, in parallel, resumable.
 
-A job is a :class:`JobConfig`; its output folder holds ``job.json`` (the config) from
-the start, one record per finished image (see scene3d.writers.dataset), and, once
-every image is done, the dataset files, ``summary.json`` and last ``manifest.json``.
-A folder without ``manifest.json`` is an unfinished job: ``resume=True`` finishes it.
+A job is a :class:`JobConfig`; its output folder holds ``job.json`` (the config, and the
+content hash of every scene and imported object it uses) from the start, one record per
+finished image (see scene3d.writers.dataset), and, once every image is done, the dataset
+files, ``summary.json`` and last ``manifest.json``. A folder without ``manifest.json`` is an
+unfinished job: ``resume=True`` finishes it, after checking that the config and every input
+are unchanged, and redoes each image whose files are missing or damaged.
+
+The output folder must not hold, or lie inside, any of the job's inputs. With ``overwrite``,
+a folder that is not empty is replaced only by a complete new dataset: the job runs in a
+staging folder beside it, and the old one is deleted once the new one is in place.
 
 Image ``i`` uses the random generator ``numpy.random.default_rng([seed, i])`` and the
 scene ``usable[i % len(usable)]`` (the job's scenes that have a support surface, in
@@ -17,8 +23,6 @@ from __future__ import annotations
 import collections
 import dataclasses
 import fnmatch
-import json
-import shutil
 import sys
 from collections import Counter
 from dataclasses import dataclass
@@ -33,9 +37,18 @@ from scene3d.baseline import ObjectView, PasteParams, object_views, parse_varian
 from scene3d.compose import BLENDERS, HolePolicy, OcclusionParams
 from scene3d.composite import Composite
 from scene3d.engines import make_engine
-from scene3d.errors import InputError, JobError
+from scene3d.errors import InputError, excerpt
 from scene3d.io import catalog
-from scene3d.io.files import json_bytes, read_settings, write_bytes_atomic
+from scene3d.io.files import (
+    check_apart,
+    folder_is_empty,
+    json_bytes,
+    make_folder,
+    read_json,
+    read_settings,
+    staged_dir,
+    write_member,
+)
 from scene3d.objects import ObjectAsset
 from scene3d.pipeline import (
     CompositeParams,
@@ -56,6 +69,7 @@ from scene3d.writers.dataset import (
     RecordFiles,
     encode_image,
     finish_dataset,
+    record_path,
     write_encoded,
 )
 
@@ -120,6 +134,8 @@ class JobConfig:
             fail("assets", "no object given")
         if self.images < 1 or self.objects_per_image < 1:
             fail("images" if self.images < 1 else "objects_per_image", "must be at least 1")
+        if self.seed < 0:
+            fail("seed", f"must be 0 or more, got {self.seed}")
         if self.blend not in BLENDERS:
             fail("blend", f"unknown mode {self.blend!r} (use {', '.join(sorted(BLENDERS))})")
         unknown = sorted(set(self.formats) - set(FORMATS))
@@ -184,7 +200,8 @@ def make_config(values: dict, where: str) -> JobConfig:
         }[expected]
         if not ok:
             raise InputError(
-                where, f"{key}: expected {expected.replace('tuple[str, ...]', 'a list')}, got {value!r}"
+                where,
+                f"{key}: expected {expected.replace('tuple[str, ...]', 'a list')}, got {excerpt(value)}",
             )
     if "scenes" not in values:
         raise InputError(where, "scenes: no scene given")
@@ -194,18 +211,33 @@ def make_config(values: dict, where: str) -> JobConfig:
 
 
 def expand_scenes(refs: tuple[str, ...], data: Path | None) -> tuple[str, ...]:
-    """Scene references with shell patterns replaced by the catalog ids they match (sorted)."""
-    expanded: list[str] = []
+    """Scene references with shell patterns replaced by the catalog ids they match (sorted);
+    a reference to a folder already named (by id or path) is left out."""
+    expanded: dict[Path, str] = {}
     for ref in refs:
         if any(ch in ref for ch in "*?["):
             matches = sorted(fnmatch.filter(catalog.list_scenes(data), ref))
             if not matches:
-                raise InputError(ref, "matches no scene in the catalog (see `scene3d scenes list`)")
-            expanded.extend(matches)
+                raise InputError(excerpt(ref), "matches no scene in the catalog (see `scene3d scenes list`)")
         else:
-            catalog.resolve_scene(ref, data)
-            expanded.append(ref)
-    return tuple(dict.fromkeys(expanded))
+            matches = [ref]
+        for match in matches:
+            expanded.setdefault(catalog.resolve_scene(match, data).resolve(), match)
+    return tuple(expanded.values())
+
+
+def input_folders(refs: tuple[str, ...], assets: tuple[str, ...], data: Path | None) -> list[Path]:
+    """The folders a job reads: its scenes' and its imported objects'."""
+    objects = (catalog.object_folder(name, data) for name in assets)
+    return [*(catalog.resolve_scene(ref, data) for ref in refs), *(f for f in objects if f is not None)]
+
+
+def _fingerprints(refs: tuple[str, ...], assets: tuple[str, ...], data: Path | None) -> dict:
+    """The content hash of every scene and object of a job (see catalog.scene_fingerprint)."""
+    return {
+        "scenes": {ref: catalog.scene_fingerprint(catalog.resolve_scene(ref, data)) for ref in refs},
+        "objects": {name: catalog.object_fingerprint(name, data) for name in assets},
+    }
 
 
 @dataclass(frozen=True, eq=False)
@@ -349,28 +381,65 @@ def _remove_partial_files(out: Path) -> None:
             path.unlink()
 
 
-def _prepare_output(out: Path, config: JobConfig, resume: bool, overwrite: bool) -> None:
+def _check_resumable(job_file: Path, config: JobConfig, inputs: dict) -> None:
+    """InputError unless ``job_file`` was written for this config and these inputs."""
+    try:
+        started = read_json(job_file)
+    except InputError as error:
+        raise InputError(
+            job_file, f"{error.reason}; the job cannot be resumed, start again with --overwrite"
+        ) from None
+    if not isinstance(started, dict) or {
+        k: started.get(k) for k in ("scene3d_version", "config")
+    } != _job_json(config):
+        raise InputError(job_file, "was written for a different config; resume with the same settings")
+    recorded = started.get("inputs") if isinstance(started.get("inputs"), dict) else {}
+    for kind, what in (("scenes", "scene"), ("objects", "object")):
+        hashes = recorded.get(kind) if isinstance(recorded.get(kind), dict) else {}
+        for name, digest in inputs[kind].items():
+            if hashes.get(name) != digest:
+                raise InputError(
+                    f"{what} {name}",
+                    "is not what the job started with (its files changed since), so a resumed dataset "
+                    "would mix two versions of it; start again with --overwrite",
+                )
+
+
+def _prepare_output(out: Path, config: JobConfig, inputs: dict, resume: bool, bop_records: bool) -> list:
+    """Make ``out`` ready for the job and return, per image, the brief of its intact record
+    (resume) or None (to be made). A resumed job's damaged or incomplete images lose their
+    records, and its manifest is removed until the job is finished again."""
     job_file = out / "job.json"
-    if out.exists() and not out.is_dir():
-        raise InputError(out, "exists and is not a folder")
     if resume:
         if not job_file.is_file():
             raise InputError(out, "has no job.json, so there is no job to resume")
-        if json.loads(job_file.read_text()) != _job_json(config):
-            raise InputError(job_file, "was written for a different config; resume with the same settings")
+        _check_resumable(job_file, config, inputs)
         _remove_partial_files(out)
-        return
-    if out.exists() and any(out.iterdir()):
-        if not overwrite:
-            hint = "pass --resume to finish it" if job_file.is_file() else "pass --overwrite to replace it"
-            raise InputError(out, f"already exists and is not empty ({hint})")
-        shutil.rmtree(out)
-    out.mkdir(parents=True, exist_ok=True)
-    write_bytes_atomic(job_file, json_bytes(_job_json(config)))
+        (out / "manifest.json").unlink(missing_ok=True)
+        stored = RecordFiles(out, config.images)
+        done = []
+        for index in range(config.images):
+            record = stored.checked(index, bop_records)
+            if record is None:
+                record_path(out, index).unlink(missing_ok=True)
+            done.append(None if record is None else _Brief.of(record))
+        return done
+    if not folder_is_empty(out):
+        hint = "pass --resume to finish it" if job_file.is_file() else "pass --overwrite to replace it"
+        raise InputError(out, f"already exists and is not empty ({hint})")
+    make_folder(out)
+    write_member(out, "job.json", json_bytes({**_job_json(config), "inputs": inputs}))
+    return [None] * config.images
 
 
 def _job_json(config: JobConfig) -> dict:
     return {"scene3d_version": __version__, "config": config.to_json()}
+
+
+def writes_in_place(out: Path, resume: bool, overwrite: bool) -> bool:
+    """Whether a job writes straight into ``out`` (where ``--resume`` can finish it) rather
+    than into a staging folder beside it: all jobs but an overwrite of a folder not empty."""
+    return resume or not overwrite or folder_is_empty(out)
 
 
 @dataclass(frozen=True)
@@ -432,14 +501,36 @@ def generate(
 
     ``engine`` (see scene3d.engines.ENGINES) runs the images on ``workers`` processes;
     ``address`` is a Ray cluster's. Workers only compute; this process writes every
-    file. InputError before anything is written if a scene or object cannot be loaded
-    or no scene has a support surface; JobError if the disk refuses a file (what was
-    written is complete; resume later). ``progress`` (default: stderr is a terminal)
-    shows a bar.
+    file. InputError before anything is written if a scene or object cannot be loaded,
+    no scene has a support surface, two scenes share an id, or ``out`` holds or lies in
+    an input; JobError if the disk refuses a file (what was written is complete: resume
+    later, or, for an overwrite, ``out`` is as it was). ``progress`` (default: stderr is a
+    terminal) shows a bar.
     """
     config.validate("config")
     refs = expand_scenes(config.scenes, data)
     assets = catalog.load_objects(list(config.assets), data)
+    check_apart(out, input_folders(refs, config.assets, data))
+    run = (config, refs, assets, workers, data, progress, engine, address)
+    if writes_in_place(out, resume, overwrite):
+        return _generate_into(Path(out), resume, *run)
+    with staged_dir(out, overwrite=True) as staging:
+        return _generate_into(staging, False, *run)
+
+
+def _generate_into(
+    out: Path,
+    resume: bool,
+    config: JobConfig,
+    refs: tuple[str, ...],
+    assets: list[ObjectAsset],
+    workers: int,
+    data: Path | None,
+    progress: bool | None,
+    engine: str,
+    address: str | None,
+) -> dict:
+    """The job of :func:`generate`, written into the folder ``out``."""
     runner = make_engine(engine, _start_worker, _stop_worker, (config, data), workers, address)
     try:
         checks = runner.map(_check_scene, list(refs))
@@ -450,10 +541,16 @@ def generate(
         if not usable:
             reasons = "; ".join(f"{scene_id}: {reason}" for scene_id, reason in skipped.items())
             raise InputError("scenes", f"no usable scene ({reasons})")
+        first: dict[str, str] = {}
+        for ref, (scene_id, _) in zip(refs, checks, strict=True):
+            if first.setdefault(scene_id, ref) != ref:
+                raise InputError(
+                    ref,
+                    f"has the id {scene_id!r}, as {first[scene_id]} has: a job's scenes need distinct ids",
+                )
         scene_ids = tuple(scene_id for scene_id, _ in checks)
-        _prepare_output(out, config, resume, overwrite)
-        stored = RecordFiles(out, config.images)
-        done = [_Brief.of(stored.read(i)) if stored.exists(i) else None for i in range(config.images)]
+        inputs = _fingerprints(refs, config.assets, data)
+        done = _prepare_output(out, config, inputs, resume, "bop" in config.formats)
         # grouped by scene, so each worker analyses a scene once per group (the bytes do not
         # depend on the order)
         order = sorted(range(config.images), key=lambda i: (i % len(usable), i))
@@ -466,21 +563,11 @@ def generate(
                 with stage("write"):
                     done[encoded.index] = _Brief.of(write_encoded(out, encoded))
                 bar.update()
-    except BaseException as error:
+    except BaseException:
         runner.close(abort=True)
-        if isinstance(error, JobError):
-            raise _resumable(error) from None
         raise
     runner.close()
-    try:
-        return _finish(out, config, assets, scene_ids, done, skipped)
-    except JobError as error:
-        raise _resumable(error) from None
-
-
-def _resumable(error: JobError) -> JobError:
-    """``error`` with the hint that the job can be finished later."""
-    return JobError(error.where, f"{error.reason}; what is written is complete, --resume finishes the job")
+    return _finish(out, config, assets, scene_ids, done, skipped)
 
 
 def _finish(
@@ -497,7 +584,7 @@ def _finish(
         out, RecordFiles(out, len(done)), spec, assets, f"scene3d {__version__}: {len(done)} composites"
     )
     summary = _summary(done, spec, config, skipped)
-    write_bytes_atomic(out / "summary.json", json_bytes(summary))
+    write_member(out, "summary.json", json_bytes(summary))
     manifest = {
         **_job_json(config),
         "seeds": "image i: numpy.random.default_rng([config.seed, i])",
@@ -508,5 +595,5 @@ def _finish(
         ],
         "counts": {k: summary[k] for k in ("images", "objects_asked", "objects_placed", "instances")},
     }
-    write_bytes_atomic(out / "manifest.json", json_bytes(manifest))
+    write_member(out, "manifest.json", json_bytes(manifest))
     return summary

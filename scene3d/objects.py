@@ -21,6 +21,9 @@ from scene3d.errors import InputError
 
 MAX_TEXTURE_PX = 1024
 """Textures are stored at most this large: plenty for objects seen in 640x480 frames."""
+MAX_HULL_FACES = 20000
+"""Stable poses are searched only on convex hulls of at most this many faces (a few seconds;
+the YCB banana's has 6554, about 0.9 s); a larger hull lies only upright."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -72,14 +75,27 @@ class ObjectAsset:
         height = float(vertices[:, 2].max() - vertices[:, 2].min())
         return cls(name, category, mesh, radius, height, sprite_rgba)
 
-    @cached_property
+    @property
     def resting_poses(self) -> tuple[RestingPose, ...]:
         """Ways the object can lie on a flat surface: upright first, then trimesh's stable
         poses that are not upright, each with its probability (sprites: upright only)."""
+        return self._resting[0]
+
+    @property
+    def resting_note(self) -> str | None:
+        """Why a mesh lies only upright although it is not a sprite (None if it does not)."""
+        return self._resting[1]
+
+    @cached_property
+    def _resting(self) -> tuple[tuple[RestingPose, ...], str | None]:
+        """The resting poses and the note; the search is bounded (see _stable_poses)."""
         upright = RestingPose(np.eye(4), self.footprint_radius_m, self.height_m, 1.0)
         if self.is_sprite:
-            return (upright,)
-        transforms, probabilities = trimesh.poses.compute_stable_poses(self.mesh)
+            return (upright,), None
+        stable, note = _stable_poses(self.mesh)
+        if stable is None:
+            return (upright,), note
+        transforms, probabilities = stable
         poses = [upright]
         for transform, probability in zip(transforms, probabilities, strict=True):
             if transform[:3, 2] @ [0.0, 0.0, 1.0] > 0.99:  # the object's z axis stays up
@@ -91,12 +107,32 @@ class ObjectAsset:
             centred = vertices - [(low[0] + high[0]) / 2, (low[1] + high[1]) / 2, low[2]]
             radius = float(np.max(np.linalg.norm(centred[:, :2], axis=1)))
             poses.append(RestingPose(transform, radius, float(high[2] - low[2]), float(probability)))
-        return tuple(poses)
+        return tuple(poses), None
 
     @property
     def is_sprite(self) -> bool:
         """Whether this is a flat photographed cut-out rather than a 3D mesh."""
         return self.sprite_rgba is not None
+
+
+def _stable_poses(mesh: trimesh.Trimesh) -> tuple[tuple[np.ndarray, np.ndarray] | None, str | None]:
+    """trimesh's stable poses (transforms, probabilities), or None and why they were not searched.
+
+    The search is bounded: trimesh loops until its centre of mass lies strictly inside the
+    convex hull, so it is given a centre that does (the mesh's own, else the hull's, for an
+    open or inside-out mesh), and hulls over MAX_HULL_FACES are not searched.
+    """
+    hull = mesh.convex_hull
+    if len(hull.faces) > MAX_HULL_FACES:
+        return (
+            None,
+            f"its convex hull has {len(hull.faces)} faces (over {MAX_HULL_FACES}), so it lies only upright",
+        )
+    for centre in (mesh.center_mass, hull.center_mass):
+        inside = np.einsum("ij,ij->i", centre - hull.triangles_center, hull.face_normals) < 0
+        if np.all(np.isfinite(centre)) and np.all(inside):
+            return trimesh.poses.compute_stable_poses(mesh, center_mass=centre), None
+    return None, "it has no inside to rest on (a degenerate hull), so it lies only upright"
 
 
 def white_material(texture_rgb: np.ndarray | Image.Image) -> trimesh.visual.material.PBRMaterial:

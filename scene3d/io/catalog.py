@@ -3,35 +3,45 @@
 Built-in scenes live under ``assets/scenes``, built-in objects are made by
 :mod:`scene3d.library`; imported ones live in a data folder.
 
-A scene id is lowercase letters, digits, ``_`` and ``-`` (at most 64), so an id can
-never name a path outside the catalog. The data folder is ``--data-dir``, else
-``$SCENE3D_DATA``, else ``$XDG_DATA_HOME/scene3d`` (default ``~/.local/share/scene3d``);
-imported scenes live in its ``scenes/<id>/`` subfolders, in the scene folder format,
-imported objects in ``objects/<name>/`` (see :mod:`scene3d.io.objects`).
+A scene id is lowercase letters, digits, ``_`` and ``-`` (at most 64; see
+:mod:`scene3d.io.names`), so an id can never name a path outside the catalog. The data
+folder is ``--data-dir``, else ``$SCENE3D_DATA``, else ``$XDG_DATA_HOME/scene3d`` (default
+``~/.local/share/scene3d``); imported scenes live in its ``scenes/<id>/`` subfolders, in the
+scene folder format, imported objects in ``objects/<name>/`` (see :mod:`scene3d.io.objects`).
 """
 
 from __future__ import annotations
 
 import difflib
+import hashlib
 import json
 import os
 import re
-import shutil
 import sys
 from collections.abc import Iterable
 from pathlib import Path
 
 from tqdm import tqdm
 
-from scene3d.errors import InputError
-from scene3d.io.files import staged_dir, write_bytes_atomic
+from scene3d.errors import InputError, excerpt
+from scene3d.io.files import (
+    file_sha256,
+    read_json_object,
+    read_limited,
+    spec_member,
+    staged_dir,
+    write_member,
+)
 from scene3d.io.folder import load_scene_folder, write_scene_folder
-from scene3d.io.objects import load_object, save_object
+from scene3d.io.images import MAX_IMAGE_BYTES
+from scene3d.io.names import is_name
+from scene3d.io.objects import OBJECT_FILE_FIELD, load_object, save_object
 from scene3d.library import BUILTIN_OBJECTS, TEXTURE_VARIANTS
 from scene3d.objects import ObjectAsset
 from scene3d.scene import Scene
 
-SCENE_ID = re.compile(r"^[a-z0-9][a-z0-9_-]{0,63}$")
+SCENE_MEMBERS = ("color", "depth", "labels")
+"""The fields of scene.json that name files of the folder."""
 
 
 def assets_dir() -> Path:
@@ -41,21 +51,23 @@ def assets_dir() -> Path:
 
 
 def data_dir(explicit: Path | None = None) -> Path:
-    """The user's data folder (see the module docstring for the order of precedence)."""
+    """The user's data folder (see the module docstring for the order of precedence);
+    InputError if that names something other than a folder."""
     if explicit is not None:
-        return Path(explicit)
-    if os.environ.get("SCENE3D_DATA"):
-        return Path(os.environ["SCENE3D_DATA"])
-    base = os.environ.get("XDG_DATA_HOME") or str(Path.home() / ".local" / "share")
-    return Path(base) / "scene3d"
+        folder = Path(explicit)
+    elif os.environ.get("SCENE3D_DATA"):
+        folder = Path(os.environ["SCENE3D_DATA"])
+    else:
+        folder = Path(os.environ.get("XDG_DATA_HOME") or str(Path.home() / ".local" / "share")) / "scene3d"
+    if folder.exists() and not folder.is_dir():
+        raise InputError(folder, "the data folder (--data-dir, $SCENE3D_DATA) is not a folder")
+    return folder
 
 
 def _scene_folders(root: Path) -> dict[str, Path]:
     if not root.is_dir():
         return {}
-    return {
-        p.name: p for p in sorted(root.iterdir()) if SCENE_ID.match(p.name) and (p / "scene.json").is_file()
-    }
+    return {p.name: p for p in sorted(root.iterdir()) if is_name(p.name) and (p / "scene.json").is_file()}
 
 
 def list_scenes(data: Path | None = None) -> dict[str, Path]:
@@ -76,7 +88,7 @@ def _unknown(ref: str, known: dict[str, Path]) -> InputError:
         )
     else:
         how = f"import a scene folder with `scene3d import folder DIR --id {ref}`. "
-    return InputError(f"scene {ref!r}", f"unknown scene id; {how}{hint}Available scenes: {available}")
+    return InputError(f"scene {excerpt(ref)}", f"unknown scene id; {how}{hint}Available scenes: {available}")
 
 
 def resolve_scene(ref: str, data: Path | None = None) -> Path:
@@ -86,8 +98,10 @@ def resolve_scene(ref: str, data: Path | None = None) -> Path:
         if not candidate.is_dir():
             raise InputError(candidate, "no such scene folder")
         return candidate
-    if not SCENE_ID.match(ref):
-        raise InputError(f"scene {ref!r}", "not a valid scene id (lowercase letters, digits, '_' and '-')")
+    if not is_name(ref):
+        raise InputError(
+            f"scene {excerpt(ref)}", "not a valid scene id (lowercase letters, digits, '_' and '-')"
+        )
     known = list_scenes(data)
     if ref not in known:
         raise _unknown(ref, known)
@@ -102,26 +116,67 @@ def load_scene(ref: str, data: Path | None = None) -> Scene:
 def import_scene_folder(
     source: Path, scene_id: str, data: Path | None = None, overwrite: bool = False
 ) -> Path:
-    """Validate a scene folder and copy its files unchanged into the catalog under ``scene_id``."""
-    if not SCENE_ID.match(scene_id):
+    """Validate a scene folder and copy its files unchanged into the catalog under ``scene_id``.
+
+    Each member file is copied to its place relative to the source folder, resolved (so
+    ``x/../color.png`` becomes ``color.png``, and scene.json says so), and written through
+    the checked path of scene3d.io.files: nothing lands outside the new scene's folder.
+    """
+    if not is_name(scene_id):
         raise InputError(
-            f"scene {scene_id!r}", "not a valid scene id (lowercase letters, digits, '_' and '-')"
+            f"scene {excerpt(scene_id)}", "not a valid scene id (lowercase letters, digits, '_' and '-')"
         )
     if scene_id in _scene_folders(assets_dir() / "scenes"):
         raise InputError(f"scene {scene_id!r}", "is a built-in scene id; choose another id")
     source = Path(source)
     load_scene_folder(source)
-    spec = json.loads((source / "scene.json").read_text(encoding="utf-8"))
+    spec_path = source / "scene.json"
+    spec = read_json_object(spec_path)
     spec["id"] = scene_id
+    root = source.resolve()
+    members = {key: spec_member(source, spec_path, key, spec[key]) for key in SCENE_MEMBERS if key in spec}
     target = data_dir(data) / "scenes" / scene_id
     with staged_dir(target, overwrite) as staging:
-        for key in ("color", "depth", "labels"):
-            if key in spec:
-                destination = staging / spec[key]
-                destination.parent.mkdir(parents=True, exist_ok=True)
-                shutil.copyfile(source / spec[key], destination)
-        write_bytes_atomic(staging / "scene.json", (json.dumps(spec, indent=2) + "\n").encode())
+        for key, path in members.items():
+            relative = path.relative_to(root)
+            spec[key] = relative.as_posix()
+            write_member(staging, relative, read_limited(path, MAX_IMAGE_BYTES))
+        write_member(staging, "scene.json", (json.dumps(spec, indent=2) + "\n").encode())
     return target
+
+
+def scene_fingerprint(folder: Path) -> str:
+    """A SHA-256 (hex) over a scene folder's scene.json and the files it names: it changes
+    whenever the scene does (re-imported, edited)."""
+    folder = Path(folder)
+    spec_path = folder / "scene.json"
+    spec = read_json_object(spec_path)
+    digest = hashlib.sha256(f"scene.json {file_sha256(spec_path)}\n".encode())
+    for key in SCENE_MEMBERS:
+        if key in spec:
+            digest.update(f"{key} {file_sha256(spec_member(folder, spec_path, key, spec[key]))}\n".encode())
+    return digest.hexdigest()
+
+
+def object_fingerprint(name: str, data: Path | None = None) -> str:
+    """``built-in`` for a built-in object (made by this version's code), else a SHA-256 (hex)
+    over the imported object's object.json and its model or sprite."""
+    if name in TEXTURE_VARIANTS or name in _builtin_object_names():
+        return "built-in"
+    folder = _imported_objects(data)[name]
+    spec_path = folder / "object.json"
+    spec = read_json_object(spec_path)
+    model = spec_member(folder, spec_path, OBJECT_FILE_FIELD, spec.get(OBJECT_FILE_FIELD))
+    return hashlib.sha256(
+        f"object.json {file_sha256(spec_path)}\nfile {file_sha256(model)}\n".encode()
+    ).hexdigest()
+
+
+def object_folder(name: str, data: Path | None = None) -> Path | None:
+    """The catalog folder of an imported object (None for a built-in or unknown one)."""
+    if name in TEXTURE_VARIANTS or name in _builtin_object_names():
+        return None
+    return _imported_objects(data).get(name)
 
 
 def _builtin_object_names() -> dict[str, tuple[str, int]]:
@@ -133,9 +188,7 @@ def _imported_objects(data: Path | None) -> dict[str, Path]:
     root = data_dir(data) / "objects"
     if not root.is_dir():
         return {}
-    return {
-        p.name: p for p in sorted(root.iterdir()) if SCENE_ID.match(p.name) and (p / "object.json").is_file()
-    }
+    return {p.name: p for p in sorted(root.iterdir()) if is_name(p.name) and (p / "object.json").is_file()}
 
 
 def list_objects(data: Path | None = None) -> dict[str, str]:
@@ -163,7 +216,7 @@ def load_objects(names: list[str], data: Path | None = None) -> list[ObjectAsset
             near = difflib.get_close_matches(name, known, n=3, cutoff=0.5)
             hint = f"did you mean {', '.join(near)}? " if near else ""
             raise InputError(
-                f"object {name!r}",
+                f"object {excerpt(name)}",
                 f"unknown object; {hint}see `scene3d objects list`, or add one with `scene3d objects import`",
             )
     if not assets:
@@ -175,9 +228,9 @@ def import_object(
     asset: ObjectAsset, source: dict, data: Path | None = None, overwrite: bool = False
 ) -> Path:
     """Store an imported asset in the catalog under its name."""
-    if not SCENE_ID.match(asset.name):
+    if not is_name(asset.name):
         raise InputError(
-            f"object {asset.name!r}", "not a valid name (lowercase letters, digits, '_' and '-')"
+            f"object {excerpt(asset.name)}", "not a valid name (lowercase letters, digits, '_' and '-')"
         )
     if asset.name in _builtin_object_names():
         raise InputError(f"object {asset.name!r}", "is a built-in object name; choose another name")
@@ -207,9 +260,9 @@ def import_scenes(
         total=total, unit="scene", disable=not sys.stderr.isatty() or (total or 0) < 2, file=sys.stderr
     ) as bar:
         for scene in scenes:
-            if not SCENE_ID.match(scene.scene_id) or scene.scene_id in builtin:
+            if not is_name(scene.scene_id) or scene.scene_id in builtin:
                 raise InputError(
-                    f"scene {scene.scene_id!r}", "not usable as a catalog id (invalid or built-in)"
+                    f"scene {excerpt(scene.scene_id)}", "not usable as a catalog id (invalid or built-in)"
                 )
             with staged_dir(data_dir(data) / "scenes" / scene.scene_id, overwrite) as staging:
                 write_scene_folder(scene, staging)

@@ -1,19 +1,37 @@
-"""Atomic file writes and staged output folders: no reader ever sees a half-written result."""
+"""Reading description files within bounds, and writing files safely.
+
+Reading: JSON and YAML are read only up to a size and nesting depth, with duplicate keys
+refused (the last one would silently win) and YAML aliases refused (no expansion).
+
+Writing: every file goes to a path checked against the folder it is written into (no
+``..``, no symbolic link on the way), through a temporary file in the same folder and a
+rename, so no reader ever sees a half-written file and nothing lands outside the
+destination. Output folders are staged beside their final place and swapped in whole.
+"""
 
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import math
 import os
 import shutil
+import stat
 import tempfile
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 import yaml
 
-from scene3d.errors import InputError, JobError
+from scene3d.errors import InputError, JobError, excerpt, one_line
+
+MAX_JSON_BYTES = 16 << 20
+"""Largest JSON file read (descriptions and records are a few kB)."""
+MAX_SETTINGS_BYTES = 1 << 20
+"""Largest YAML settings file read."""
+MAX_NESTING = 32
+"""Deepest nesting of lists and mappings accepted in a JSON or YAML file."""
 
 
 def write_bytes_atomic(path: Path, data: bytes) -> None:
@@ -44,95 +62,314 @@ def write_chunks_atomic(path: Path, chunks: Iterable[bytes]) -> None:
         raise
 
 
+def member_path(root: Path, relative: str | Path) -> Path:
+    """``root / relative`` as a place to write: InputError unless ``relative`` is a relative
+    path without ``..`` and no part of it below ``root`` is a symbolic link (so the file
+    cannot land outside ``root``, whatever the folder already holds)."""
+    relative = Path(relative)
+    if relative.is_absolute() or not relative.parts or ".." in relative.parts:
+        raise InputError(Path(root) / relative, "is not a plain path inside its folder")
+    path = Path(root)
+    for part in relative.parts:
+        path = path / part
+        if path.is_symlink():
+            raise InputError(path, "is a symbolic link; scene3d writes only plain files inside its folders")
+    return path
+
+
+def write_member(root: Path, relative: str | Path, data: bytes | Iterable[bytes]) -> None:
+    """Write a file at ``relative`` inside the folder ``root`` (checked by member_path),
+    atomically; ``data`` is the bytes or an iterable of chunks."""
+    write_chunks_atomic(member_path(root, relative), (data,) if isinstance(data, bytes) else data)
+
+
 def json_bytes(value: object) -> bytes:
     """``value`` as indented JSON text, newline-terminated, UTF-8 bytes (deterministic)."""
     return (json.dumps(value, indent=1) + "\n").encode()
 
 
-def read_json_object(path: Path, missing_hint: str = "") -> dict:
-    """A JSON file holding one object (a description such as scene.json); InputError naming
-    the file if it is missing (``missing_hint`` appended), not UTF-8 JSON, or not an object."""
+def sha256_hex(data: bytes) -> str:
+    """The SHA-256 of ``data`` as 64 hex digits."""
+    return hashlib.sha256(data).hexdigest()
+
+
+def file_sha256(path: Path) -> str:
+    """The SHA-256 of a file's bytes as 64 hex digits (read in chunks)."""
+    with open(path, "rb") as handle:
+        return hashlib.file_digest(handle, "sha256").hexdigest()
+
+
+def read_limited(path: Path, limit: int, missing: str = "file not found") -> bytes:
+    """The bytes of the regular file ``path``; InputError naming it if it is missing (with the
+    reason ``missing``), not a regular file, unreadable, or larger than ``limit`` bytes."""
     path = Path(path)
-    if not path.is_file():
-        raise InputError(path, f"file not found{missing_hint}")
     try:
-        value = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise InputError(path, f"not valid JSON ({error})") from None
+        info = path.stat()
+        if not stat.S_ISREG(info.st_mode):
+            raise InputError(path, "is a folder, not a file" if path.is_dir() else "is not a regular file")
+        if info.st_size > limit:
+            raise InputError(path, f"is {info.st_size} bytes, more than the {limit} accepted")
+        with open(path, "rb") as handle:
+            data = handle.read(limit + 1)
+    except FileNotFoundError:
+        raise InputError(path, missing) from None
+    except OSError as error:
+        raise InputError(path, f"cannot be read ({error.strerror})") from None
+    if len(data) > limit:
+        raise InputError(path, f"is more than the {limit} bytes accepted")
+    return data
+
+
+class _DuplicateKey(ValueError):
+    def __init__(self, key: object) -> None:
+        super().__init__(f"has the key {excerpt(key, 40)} twice")
+
+
+def _unique_keys(pairs: list[tuple[str, object]]) -> dict:
+    """A JSON object's pairs as a dict; _DuplicateKey if a key comes twice."""
+    value: dict = {}
+    for key, item in pairs:
+        if key in value:
+            raise _DuplicateKey(key)
+        value[key] = item
+    return value
+
+
+def nesting(value: object) -> int:
+    """How deeply lists and mappings nest in ``value`` (0 for a scalar), counted without recursion."""
+    deepest, stack = 0, [(value, 1)]
+    while stack:
+        item, depth = stack.pop()
+        children = item.values() if isinstance(item, dict) else item if isinstance(item, list) else None
+        if children is not None:
+            deepest = max(deepest, depth)
+            stack.extend((child, depth + 1) for child in children)
+    return deepest
+
+
+def read_json(path: Path, missing_hint: str = "") -> object:
+    """The value in a JSON file; InputError naming the file if it is missing (``missing_hint``
+    appended), larger than MAX_JSON_BYTES, not UTF-8 JSON, has a key twice in one object, or
+    nests more than MAX_NESTING levels."""
+    data = read_limited(path, MAX_JSON_BYTES, f"file not found{missing_hint}")
+    try:
+        value = json.loads(data.decode("utf-8"), object_pairs_hook=_unique_keys)
+    except UnicodeDecodeError:
+        raise InputError(path, "not valid JSON (not UTF-8 text)") from None
+    except _DuplicateKey as error:
+        raise InputError(path, str(error)) from None
+    except RecursionError:
+        raise InputError(path, f"not valid JSON (nested more than {MAX_NESTING} levels)") from None
+    except ValueError as error:  # JSONDecodeError, or an integer of too many digits
+        raise InputError(path, f"not valid JSON ({one_line(str(error), 100)})") from None
+    if nesting(value) > MAX_NESTING:
+        raise InputError(path, f"nested more than {MAX_NESTING} levels")
+    return value
+
+
+def read_json_object(path: Path, missing_hint: str = "") -> dict:
+    """A JSON file holding one object (a description such as scene.json), read by read_json;
+    InputError naming the file if that fails or the value is not an object."""
+    value = read_json(path, missing_hint)
     if not isinstance(value, dict):
         raise InputError(path, "must hold a JSON object")
     return value
 
 
+class _StrictYamlLoader(yaml.SafeLoader):
+    """PyYAML's safe loader without aliases (nothing is expanded), with duplicate keys refused
+    and nesting bounded by MAX_NESTING."""
+
+    depth = 0
+
+    def compose_node(self, parent: yaml.Node | None, index: object) -> yaml.Node:
+        event = self.peek_event()
+        if isinstance(event, yaml.AliasEvent):
+            raise yaml.composer.ComposerError(
+                None, None, "aliases (*name) are not accepted", event.start_mark
+            )
+        if self.depth >= MAX_NESTING:
+            raise yaml.composer.ComposerError(
+                None, None, f"nested more than {MAX_NESTING} levels", event.start_mark
+            )
+        self.depth += 1
+        try:
+            return super().compose_node(parent, index)
+        finally:
+            self.depth -= 1
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict:
+        mapping = super().construct_mapping(node, deep)
+        if len(mapping) < len(node.value):
+            seen = set()
+            for key_node, _ in node.value:
+                key = self.construct_object(key_node, deep=True)
+                if key in seen:
+                    raise yaml.constructor.ConstructorError(
+                        None, None, f"duplicate key {excerpt(key, 40)}", key_node.start_mark
+                    )
+                seen.add(key)
+        return mapping
+
+
+def _yaml_problem(error: yaml.YAMLError) -> str:
+    """A YAML error in one short line: the problem and where."""
+    if isinstance(error, yaml.MarkedYAMLError) and error.problem:
+        mark = error.problem_mark
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        return f"{one_line(error.problem, 100)}{where}"
+    return one_line(str(error) or type(error).__name__, 100)
+
+
+def read_yaml(path: Path) -> object:
+    """The value in a YAML file (None when empty), read within MAX_SETTINGS_BYTES by the strict
+    loader above; InputError naming the file if it is missing, too large, not UTF-8 or not YAML."""
+    data = read_limited(path, MAX_SETTINGS_BYTES, "no such file")
+    try:
+        return yaml.load(data.decode("utf-8"), Loader=_StrictYamlLoader)
+    except UnicodeDecodeError:
+        raise InputError(path, "not valid YAML (not UTF-8 text)") from None
+    except yaml.YAMLError as error:
+        raise InputError(path, f"not valid YAML ({_yaml_problem(error)})") from None
+    except (ValueError, OverflowError) as error:  # a tagged or timestamp scalar that does not convert
+        raise InputError(path, f"not valid YAML ({one_line(str(error), 100)})") from None
+
+
+def key_text(key: object) -> str:
+    """A key as a message shows it: a short printable name as it is, anything else quoted short."""
+    return key if isinstance(key, str) and key.isprintable() and len(key) <= 40 else excerpt(key, 40)
+
+
 def read_settings(path: Path, known: set[str], what: str) -> dict:
     """A YAML file's mapping of settings (empty file: {}), its keys all in ``known``; InputError
-    naming the file if it is missing, not YAML, not a mapping, or has unknown keys."""
-    try:
-        values = yaml.safe_load(Path(path).read_text())
-    except FileNotFoundError:
-        raise InputError(path, "no such file") from None
-    except (yaml.YAMLError, UnicodeDecodeError) as error:
-        raise InputError(path, f"not valid YAML ({str(error).splitlines()[0]})") from None
+    naming the file if read_yaml refuses it, it is not a mapping, or it has unknown keys."""
+    values = read_yaml(path)
     if values is None:
         return {}
     if not isinstance(values, dict):
         raise InputError(path, f"must be a mapping of {what}")
-    unknown = sorted(set(map(str, values)) - known)
+    unknown = sorted(key_text(key) for key in values if key not in known)
     if unknown:
-        raise InputError(path, f"unknown key(s) {', '.join(unknown)} (known: {', '.join(sorted(known))})")
+        shown = ", ".join(unknown[:5]) + (f" and {len(unknown) - 5} more" if len(unknown) > 5 else "")
+        raise InputError(path, f"unknown key(s) {shown} (known: {', '.join(sorted(known))})")
     return values
 
 
 def spec_number(spec_path: Path, name: str, value: object) -> float:
     """A description file's field ``name`` as a finite number; InputError naming the file if not."""
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise InputError(spec_path, f"'{name}' must be a finite number, got {value!r}")
+        raise InputError(spec_path, f"'{name}' must be a finite number, got {excerpt(value)}")
     return float(value)
 
 
 def spec_text(spec_path: Path, name: str, value: object) -> str:
     """A description file's field ``name`` as a non-empty string; InputError naming the file if not."""
     if not isinstance(value, str) or not value:
-        raise InputError(spec_path, f"'{name}' must be a non-empty string, got {value!r}")
+        raise InputError(spec_path, f"'{name}' must be a non-empty string, got {excerpt(value)}")
     return value
 
 
 def spec_member(folder: Path, spec_path: Path, name: str, value: object) -> Path:
-    """A description file's field ``name`` as a file path inside ``folder``; InputError naming
-    the description if it is not a file name or points outside the folder."""
-    if not isinstance(value, str) or not value:
-        raise InputError(spec_path, f"'{name}' must be a file name, got {value!r}")
-    path = (folder / value).resolve()
-    if not path.is_relative_to(Path(folder).resolve()):
-        raise InputError(spec_path, f"'{name}' points outside the folder: {value!r}")
+    """A description file's field ``name`` as a file inside ``folder``, resolved; InputError
+    naming the description if it is not a file name or, resolved, points outside the folder."""
+    if not isinstance(value, str) or not value or "\0" in value:
+        raise InputError(spec_path, f"'{name}' must be a file name, got {excerpt(value)}")
+    root = Path(folder).resolve()
+    try:
+        path = (root / value).resolve()
+    except (OSError, RuntimeError):  # a symbolic link loop, a name too long
+        raise InputError(spec_path, f"'{name}' is not a usable file name: {excerpt(value)}") from None
+    if path == root or not path.is_relative_to(root):
+        raise InputError(spec_path, f"'{name}' points outside the folder: {excerpt(value)}")
     return path
 
 
-def check_output_dir(out: Path, overwrite: bool) -> None:
-    """InputError unless ``out`` can be created (or, with ``overwrite``, replaced)."""
-    if out.exists() and not out.is_dir():
+def make_folder(path: Path) -> None:
+    """Create the folder ``path`` and its parents; InputError if a file is in the way,
+    JobError if the file system refuses (no permission, read-only, full)."""
+    try:
+        Path(path).mkdir(parents=True, exist_ok=True)
+    except (FileExistsError, NotADirectoryError):
+        raise InputError(path, "is not a folder (or a file is in its way)") from None
+    except OSError as error:
+        raise JobError(path, f"cannot create the folder ({error.strerror})") from None
+
+
+def folder_is_empty(out: Path) -> bool:
+    """Whether the folder ``out`` is missing or empty; InputError if it is not a folder or
+    cannot be listed."""
+    out = Path(out)
+    if not out.exists() and not out.is_symlink():
+        return True
+    if not out.is_dir():
         raise InputError(out, "exists and is not a folder")
-    if out.exists() and any(out.iterdir()) and not overwrite:
+    try:
+        with os.scandir(out) as entries:
+            return next(entries, None) is None
+    except OSError as error:
+        raise InputError(out, f"cannot be read ({error.strerror})") from None
+
+
+def check_output_dir(out: Path, overwrite: bool) -> None:
+    """InputError unless ``out`` can be created (or, with ``overwrite``, replaced): not the
+    root folder, not a file, empty unless ``overwrite``, and not holding the current folder
+    when it would be replaced."""
+    resolved = Path(out).resolve()
+    if resolved == Path(resolved.anchor):
+        raise InputError(out, "is the root folder; name a folder for the output")
+    if folder_is_empty(out):
+        return
+    if not overwrite:
         raise InputError(out, "already exists and is not empty (pass --overwrite to replace it)")
+    if Path.cwd().resolve().is_relative_to(resolved):
+        raise InputError(out, "holds the current folder, which --overwrite would replace; run from elsewhere")
+
+
+def check_apart(out: Path, inputs: Iterable[Path]) -> None:
+    """InputError naming ``out`` if the output folder holds one of ``inputs`` or lies inside
+    one (replacing or filling it would destroy or change that input)."""
+    target = Path(out).resolve()
+    for item in inputs:
+        source = Path(item).resolve()
+        if source.is_relative_to(target):
+            raise InputError(out, f"holds the input {item}; choose an output folder apart from the inputs")
+        if target.is_relative_to(source):
+            raise InputError(
+                out, f"lies inside the input {item}; choose an output folder apart from the inputs"
+            )
+
+
+def _swap_in(staging: Path, final: Path) -> None:
+    """Rename ``staging`` to ``final``; an existing ``final`` is moved aside first and deleted
+    only once the new folder is in place."""
+    try:
+        if final.exists():
+            retired = final.with_name(f".{final.name}.old-{os.getpid()}")
+            os.replace(final, retired)
+            os.replace(staging, final)
+            shutil.rmtree(retired)
+        else:
+            os.replace(staging, final)
+    except OSError as error:
+        raise JobError(final, f"cannot move the finished output into place ({error.strerror})") from None
 
 
 @contextlib.contextmanager
 def staged_dir(out: Path, overwrite: bool) -> Iterator[Path]:
-    """Yield a fresh staging folder that becomes ``out`` only if the block succeeds."""
-    out = Path(out)
+    """Yield a fresh staging folder beside ``out`` that becomes ``out`` only if the block
+    succeeds; on any exit the staging folder is removed. An existing ``out`` is replaced
+    only then (with ``overwrite``), so a failure leaves it as it was."""
     check_output_dir(out, overwrite)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    staging = out.with_name(f".{out.name}.partial-{os.getpid()}")
+    final = Path(out).resolve()
+    make_folder(final.parent)
+    staging = final.with_name(f".{final.name}.partial-{os.getpid()}")
     shutil.rmtree(staging, ignore_errors=True)
-    staging.mkdir()
+    try:
+        staging.mkdir()
+    except OSError as error:
+        raise JobError(final.parent, f"cannot create a folder here ({error.strerror})") from None
     try:
         yield staging
-        if out.exists():
-            retired = out.with_name(f".{out.name}.old-{os.getpid()}")
-            os.replace(out, retired)
-            os.replace(staging, out)
-            shutil.rmtree(retired)
-        else:
-            os.replace(staging, out)
+        _swap_in(staging, final)
     finally:
         shutil.rmtree(staging, ignore_errors=True)

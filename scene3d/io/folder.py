@@ -27,9 +27,10 @@ from pathlib import Path
 import numpy as np
 
 from scene3d.camera import Intrinsics
-from scene3d.errors import InputError
-from scene3d.io.files import read_json_object, spec_member, spec_number, write_bytes_atomic
+from scene3d.errors import InputError, excerpt
+from scene3d.io.files import read_json_object, spec_member, spec_number, write_member
 from scene3d.io.images import encode_png, read_image, read_rgb
+from scene3d.io.names import is_name
 from scene3d.scene import Scene
 
 FORMAT_NAME = "scene3d-folder"
@@ -37,6 +38,10 @@ FORMAT_VERSION = 1
 _REQUIRED = {"format", "version", "color", "depth", "depth_scale_m", "intrinsics"}
 _OPTIONAL = {"id", "labels", "label_names", "gravity", "metadata"}
 _INTRINSIC_KEYS = ("fx", "fy", "cx", "cy", "width", "height")
+MAX_SIDE_PX = 65535
+"""Largest image width or height a scene may declare."""
+FOCAL_RANGE_PX = (1.0, 1e6)
+"""Focal lengths accepted, in pixels (real cameras: a few hundred to a few thousand)."""
 
 
 def _parse_intrinsics(spec_path: Path, raw: object) -> Intrinsics:
@@ -50,8 +55,16 @@ def _parse_intrinsics(spec_path: Path, raw: object) -> Intrinsics:
         raise InputError(spec_path, f"intrinsics have unknown keys {', '.join(unknown)}")
     values = {key: spec_number(spec_path, f"intrinsics.{key}", raw[key]) for key in _INTRINSIC_KEYS}
     for key in ("width", "height"):
-        if not values[key].is_integer():
-            raise InputError(spec_path, f"intrinsics.{key} must be a whole number of pixels")
+        if not values[key].is_integer() or not 1 <= values[key] <= MAX_SIDE_PX:
+            raise InputError(
+                spec_path, f"intrinsics.{key} must be a whole number of pixels from 1 to {MAX_SIDE_PX}"
+            )
+    low, high = FOCAL_RANGE_PX
+    for key in ("fx", "fy"):
+        if not low <= values[key] <= high:
+            raise InputError(
+                spec_path, f"intrinsics.{key} must be {low:g}-{high:g} pixels, got {values[key]:g}"
+            )
     return Intrinsics(
         values["fx"], values["fy"], values["cx"], values["cy"], int(values["width"]), int(values["height"])
     )
@@ -69,7 +82,7 @@ def _read_spec(spec_path: Path) -> dict:
         raise InputError(
             spec_path,
             f"expected format {FORMAT_NAME!r} version {FORMAT_VERSION}, "
-            f"got {spec['format']!r} {spec['version']!r}",
+            f"got {excerpt(spec['format'])} {excerpt(spec['version'])}",
         )
     return spec
 
@@ -115,8 +128,10 @@ def load_scene_folder(folder: Path) -> Scene:
     spec = _read_spec(spec_path)
     intrinsics = _parse_intrinsics(spec_path, spec["intrinsics"])
     scale = spec_number(spec_path, "depth_scale_m", spec["depth_scale_m"])
-    if scale <= 0:
-        raise InputError(spec_path, f"'depth_scale_m' must be positive, got {scale}")
+    if not 0 < scale <= 1:
+        raise InputError(
+            spec_path, f"'depth_scale_m' must be positive and at most 1 (metres per unit), got {scale:g}"
+        )
     color_path = spec_member(folder, spec_path, "color", spec["color"])
     depth_path = spec_member(folder, spec_path, "depth", spec["depth"])
     rgb = read_rgb(color_path)
@@ -132,17 +147,26 @@ def load_scene_folder(folder: Path) -> Scene:
     if "gravity" in spec:
         raw = spec["gravity"]
         if not isinstance(raw, list) or len(raw) != 3:
-            raise InputError(spec_path, f"'gravity' must be a list of 3 numbers, got {raw!r}")
+            raise InputError(spec_path, f"'gravity' must be a list of 3 numbers, got {excerpt(raw)}")
         g = np.array([spec_number(spec_path, "gravity", v) for v in raw])
-        if np.linalg.norm(g) < 1e-9:
+        largest = np.abs(g).max()
+        if largest < 1e-9:
             raise InputError(spec_path, "'gravity' must not be the zero vector")
+        g = g / largest  # no overflow in the norm, whatever the scale
         gravity = g / np.linalg.norm(g)
     metadata = spec.get("metadata", {})
     if not isinstance(metadata, dict):
         raise InputError(spec_path, "'metadata' must be a JSON object")
     scene_id = spec.get("id", folder.resolve().name)
-    if not isinstance(scene_id, str) or not scene_id:
-        raise InputError(spec_path, f"'id' must be a non-empty string, got {scene_id!r}")
+    if "id" in spec and not is_name(scene_id):
+        raise InputError(
+            spec_path,
+            f"'id' must be lowercase letters, digits, '_' and '-' (at most 64), got {excerpt(scene_id)}",
+        )
+    if not scene_id.isprintable():
+        raise InputError(
+            folder, "the folder name is not printable text; give the scene an 'id' in scene.json"
+        )
     return Scene(scene_id, rgb, depth, intrinsics, labels, label_names, gravity, metadata)
 
 
@@ -162,14 +186,14 @@ def write_scene_folder(scene: Scene, folder: Path, depth_scale_m: float = 0.001)
         "depth_scale_m": depth_scale_m,
         "intrinsics": {"fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy, "width": k.width, "height": k.height},
     }
-    write_bytes_atomic(folder / "color.png", encode_png(scene.rgb))
-    write_bytes_atomic(folder / "depth.png", encode_png(depth_units.astype(np.uint16)))
+    write_member(folder, "color.png", encode_png(scene.rgb))
+    write_member(folder, "depth.png", encode_png(depth_units.astype(np.uint16)))
     if scene.labels is not None:
         spec["labels"] = "labels.png"
         spec["label_names"] = {str(key): name for key, name in sorted(scene.label_names.items())}
-        write_bytes_atomic(folder / "labels.png", encode_png(scene.labels.astype(np.uint16)))
+        write_member(folder, "labels.png", encode_png(scene.labels.astype(np.uint16)))
     if scene.gravity is not None:
         spec["gravity"] = [float(v) for v in scene.gravity]
     if scene.metadata:
         spec["metadata"] = scene.metadata
-    write_bytes_atomic(folder / "scene.json", (json.dumps(spec, indent=2) + "\n").encode())
+    write_member(folder, "scene.json", (json.dumps(spec, indent=2) + "\n").encode())

@@ -1,21 +1,65 @@
-"""Image file reading and PNG encoding, with one clear error per bad file."""
+"""Image file reading and PNG encoding, with one clear error per bad file.
+
+An image is decoded only after its header's size is checked against MAX_IMAGE_PIXELS, so a
+file that declares (or really has) an enormous size is refused before memory is spent on it.
+"""
 
 from __future__ import annotations
 
+import io
+import warnings
 from pathlib import Path
 
 import cv2
 import numpy as np
+from PIL import Image, UnidentifiedImageError
 
-from scene3d.errors import InputError
+from scene3d.errors import InputError, one_line
+from scene3d.io.files import read_limited
+
+MAX_IMAGE_PIXELS = 1 << 26
+"""Largest image decoded (8192 x 8192, 67 million pixels): far above any RGB-D frame or texture."""
+MAX_IMAGE_BYTES = 1 << 28
+"""Largest image file read (256 MiB)."""
+
+
+def check_pixels(where: str | Path, width: int, height: int) -> None:
+    """InputError about ``where`` if a ``width`` x ``height`` image is over MAX_IMAGE_PIXELS."""
+    if width * height > MAX_IMAGE_PIXELS:
+        raise InputError(
+            where, f"image is {width}x{height}, over the {MAX_IMAGE_PIXELS} pixels scene3d decodes"
+        )
+
+
+def _declared_size(path: Path, data: bytes) -> tuple[int, int] | None:
+    """The (width, height) an image file's header declares, read by Pillow without decoding;
+    None for a format Pillow does not know (OpenCV's own limit then applies)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", Image.DecompressionBombWarning)
+        try:
+            with Image.open(io.BytesIO(data)) as image:
+                return image.size
+        except (Image.DecompressionBombWarning, Image.DecompressionBombError):
+            raise InputError(
+                path,
+                f"image header declares over {Image.MAX_IMAGE_PIXELS} pixels (at most {MAX_IMAGE_PIXELS})",
+            ) from None
+        except (UnidentifiedImageError, OSError, ValueError, SyntaxError, EOFError):
+            return None
 
 
 def read_image(path: Path) -> np.ndarray:
-    """Read an image file unchanged (any bit depth), raising InputError if unreadable."""
-    if not path.is_file():
-        raise InputError(path, "file not found")
-    data = np.fromfile(path, dtype=np.uint8)
-    image = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
+    """Read an image file unchanged (any bit depth), raising InputError if unreadable or larger
+    than MAX_IMAGE_BYTES / MAX_IMAGE_PIXELS (checked on the header, before decoding)."""
+    path = Path(path)
+    data = read_limited(path, MAX_IMAGE_BYTES)
+    size = _declared_size(path, data)
+    if size is not None:
+        check_pixels(path, *size)
+    try:
+        image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED) if data else None
+    except cv2.error as error:
+        raise InputError(path, f"not a readable image ({one_line(str(error), 100)})") from None
     if image is None:
         raise InputError(path, "not a readable image (corrupt or unsupported format)")
     return image

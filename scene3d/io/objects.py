@@ -7,11 +7,20 @@ An imported object lives in a folder ``<name>/`` holding ``object.json``::
 
 ``kind`` is ``mesh`` (``model.glb``: metres, object frame, texture embedded) or
 ``sprite`` (``sprite.png``: straight-alpha RGBA crop, with ``"height_m"``).
+
+A mesh is refused, in one line, when it cannot be an object standing on a surface: no
+faces, non-finite vertices, no area, a convex hull thinner than MIN_THICKNESS_M (flat,
+collinear or degenerate), a size outside PLAUSIBLE_SIZE_M, or a texture it names that
+cannot be read or is over the pixel budget (trimesh would drop it silently). A mesh that
+is not closed (an open-topped mug, a scan with holes) is accepted, with a note.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
+import logging
+from collections.abc import Iterator
 from pathlib import Path
 
 import cv2
@@ -19,9 +28,10 @@ import numpy as np
 import trimesh
 from PIL import Image
 
-from scene3d.errors import InputError
-from scene3d.io.files import read_json_object, spec_member, spec_number, spec_text, write_bytes_atomic
-from scene3d.io.images import encode_png, read_image, read_rgb
+from scene3d.errors import InputError, excerpt, one_line
+from scene3d.io.files import read_json_object, spec_member, spec_number, spec_text, write_member
+from scene3d.io.images import check_pixels, encode_png, read_image, read_rgb
+from scene3d.io.names import check_category
 from scene3d.objects import ObjectAsset, limit_texture, sprite_asset, white_material
 
 FORMAT_NAME = "scene3d-object"
@@ -29,7 +39,19 @@ FORMAT_VERSION = 1
 UNITS_M = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254}
 """Metres per declared mesh unit."""
 PLAUSIBLE_SIZE_M = (0.01, 2.5)
-"""Longest extent, in metres, of a graspable or household object; outside it the unit is suspect."""
+"""Longest extent, in metres, of a graspable or household object; outside it the unit is suspect
+(and the range of a sprite's height)."""
+MIN_THICKNESS_M = 0.0005
+"""Thinnest convex hull accepted (twice its volume over its area: a slab's thickness, a rod's radius)."""
+OBJECT_FILE_FIELD = "file"
+"""The field of object.json naming the model or sprite file."""
+_TEXTURE_FAILURES = (
+    "failed to load image",
+    "unable to load image",
+    "unable to load materials",
+    "`image/ktx2` textures are unsupported",
+)
+"""How trimesh's log starts when it drops a texture or a material it could not read."""
 UP_AXES = {
     "x": [1, 0, 0],
     "y": [0, 1, 0],
@@ -40,15 +62,51 @@ UP_AXES = {
 }
 
 
+class _TextureLog(logging.Handler):
+    """Collects what trimesh logs when it drops a texture or material it could not read."""
+
+    def __init__(self) -> None:
+        super().__init__(logging.DEBUG)
+        self.failures: list[str] = []
+
+    def emit(self, record: logging.LogRecord) -> None:
+        message = record.getMessage()
+        if message.startswith(_TEXTURE_FAILURES):
+            cause = record.exc_info[1] if record.exc_info else None
+            self.failures.append(f"{message} ({type(cause).__name__}: {cause})" if cause else message)
+
+
+@contextlib.contextmanager
+def _texture_failures() -> Iterator[list[str]]:
+    """The texture failures trimesh logs in the block (its log goes nowhere else meanwhile)."""
+    logger = logging.getLogger("trimesh")
+    handler = _TextureLog()
+    level, propagate = logger.level, logger.propagate
+    logger.addHandler(handler)
+    logger.setLevel(logging.DEBUG)
+    logger.propagate = False
+    try:
+        yield handler.failures
+    finally:
+        logger.removeHandler(handler)
+        logger.setLevel(level)
+        logger.propagate = propagate
+
+
 def _load_trimesh(path: Path) -> trimesh.Trimesh:
     if not path.is_file():
         raise InputError(path, "file not found")
     if path.suffix.lower() not in {".obj", ".glb", ".gltf", ".ply"}:
         raise InputError(path, f"unsupported mesh format {path.suffix!r} (use OBJ, GLB/glTF or PLY)")
-    try:
-        loaded = trimesh.load(path, force="mesh", process=False)
-    except Exception as error:  # trimesh raises many types for malformed files
-        raise InputError(path, f"not a readable mesh ({type(error).__name__}: {error})") from None
+    with _texture_failures() as failures:
+        try:
+            loaded = trimesh.load(path, force="mesh", process=False)
+        except Exception as error:  # trimesh raises many types for malformed files
+            raise InputError(
+                path, f"not a readable mesh ({type(error).__name__}: {one_line(str(error), 100)})"
+            ) from None
+    if failures:
+        raise InputError(path, f"its texture or material cannot be read: {one_line(failures[0], 120)}")
     if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
         raise InputError(path, "mesh has no faces")
     if not np.all(np.isfinite(loaded.vertices)):
@@ -56,8 +114,33 @@ def _load_trimesh(path: Path) -> trimesh.Trimesh:
     return loaded
 
 
-def _metric_material(mesh: trimesh.Trimesh) -> None:
-    """Give a textured mesh a full-brightness PBR material with its texture at most MAX_TEXTURE_PX."""
+def check_shape(path: Path, mesh: trimesh.Trimesh) -> None:
+    """InputError naming ``path`` unless the mesh (metres) has area and a convex hull at least
+    MIN_THICKNESS_M thick: a flat, collinear or otherwise degenerate mesh has nothing to stand on."""
+    if not mesh.area > 0:
+        raise InputError(path, "mesh has no area (all its faces are degenerate)")
+    try:
+        with np.errstate(all="ignore"):  # a flat hull's mass properties divide by its zero volume
+            hull = mesh.convex_hull
+            thickness = 2.0 * hull.volume / hull.area
+    except Exception:  # qhull refuses points that span no volume
+        thickness = 0.0
+    if not thickness >= MIN_THICKNESS_M:
+        raise InputError(
+            path,
+            f"mesh is flat or degenerate (its convex hull is {thickness:.2g} m thick, at least "
+            f"{MIN_THICKNESS_M} m needed): an object needs volume to stand on a surface",
+        )
+
+
+def is_closed(mesh: trimesh.Trimesh) -> bool:
+    """Whether the mesh encloses a volume (watertight once coincident vertices are merged)."""
+    return trimesh.Trimesh(mesh.vertices, mesh.faces, process=True).is_watertight
+
+
+def _metric_material(path: Path, mesh: trimesh.Trimesh) -> None:
+    """Give a textured mesh a full-brightness PBR material with its texture at most MAX_TEXTURE_PX;
+    InputError naming ``path`` if the texture is over the pixel budget or cannot be decoded."""
     visual = mesh.visual
     if not isinstance(visual, trimesh.visual.TextureVisuals) or visual.uv is None:
         return
@@ -65,7 +148,12 @@ def _metric_material(mesh: trimesh.Trimesh) -> None:
     image = getattr(material, "image", None) or getattr(material, "baseColorTexture", None)
     if image is None:
         return
-    mesh.visual = trimesh.visual.TextureVisuals(uv=visual.uv, material=white_material(limit_texture(image)))
+    check_pixels(f"{path} (texture)", *image.size)
+    try:
+        texture = limit_texture(image)
+    except (OSError, ValueError, SyntaxError, Image.DecompressionBombError) as error:
+        raise InputError(path, f"its texture cannot be decoded ({one_line(str(error), 100)})") from None
+    mesh.visual = trimesh.visual.TextureVisuals(uv=visual.uv, material=white_material(texture))
 
 
 def to_object_frame(mesh: trimesh.Trimesh, up_axis: str) -> trimesh.Trimesh:
@@ -80,12 +168,14 @@ def to_object_frame(mesh: trimesh.Trimesh, up_axis: str) -> trimesh.Trimesh:
 def import_mesh(path: Path, unit: str, name: str, category: str, up_axis: str = "z") -> ObjectAsset:
     """Load an OBJ/GLB/PLY mesh declared in ``unit``, validated, in the object frame (metres)."""
     path = Path(path)
+    check_category(path, category)
     if unit not in UNITS_M:
         raise InputError(path, f"unknown unit {unit!r} (use one of {', '.join(UNITS_M)})")
     if up_axis not in UP_AXES:
         raise InputError(path, f"unknown up axis {up_axis!r} (use one of {', '.join(UP_AXES)})")
     mesh = _load_trimesh(path)
     mesh.apply_scale(UNITS_M[unit])
+    check_shape(path, mesh)
     longest = float(mesh.extents.max())
     low, high = PLAUSIBLE_SIZE_M
     if not low <= longest <= high:
@@ -94,8 +184,29 @@ def import_mesh(path: Path, unit: str, name: str, category: str, up_axis: str = 
         raise InputError(
             path, f"mesh is {longest:.4g} m long in declared unit {unit!r}, outside {low}-{high} m{hint}"
         )
-    _metric_material(mesh)
+    _metric_material(path, mesh)
     return ObjectAsset.from_mesh(name, category, to_object_frame(mesh, up_axis))
+
+
+def import_notes(asset: ObjectAsset) -> list[str]:
+    """What a user should know about an imported asset that is usable but not perfect."""
+    notes = []
+    if not asset.is_sprite and not is_closed(asset.mesh):
+        notes.append(
+            f"{asset.name}: the mesh is not closed (open edges or holes), so its centre of mass "
+            "and resting probabilities are approximate"
+        )
+    if asset.resting_note is not None:
+        notes.append(f"{asset.name}: {asset.resting_note}")
+    return notes
+
+
+def check_height(where: str | Path, height_m: float) -> float:
+    """A sprite's real height in metres if it is within PLAUSIBLE_SIZE_M; InputError if not."""
+    low, high = PLAUSIBLE_SIZE_M
+    if not low <= height_m <= high:
+        raise InputError(where, f"the object's height must be {low}-{high} m, got {height_m:g}")
+    return height_m
 
 
 def refine_mask(
@@ -161,6 +272,8 @@ def import_crop(
     The mask is refined with :func:`refine_mask` unless ``refine`` is False, the
     crop is cut to the mask's box plus ``margin_px`` and its alpha is the mask.
     """
+    check_category(image_path, category)
+    check_height(image_path, height_m)
     rgb = read_rgb(Path(image_path))
     mask = read_crop_mask(Path(mask_path), rgb.shape[:2], object_is)
     if refine:
@@ -179,14 +292,12 @@ def save_object(asset: ObjectAsset, folder: Path, source: dict) -> None:
     spec = {"format": FORMAT_NAME, "version": FORMAT_VERSION, "name": asset.name, "category": asset.category}
     if asset.is_sprite:
         spec.update(kind="sprite", file="sprite.png", height_m=asset.height_m)
-        write_bytes_atomic(
-            folder / "sprite.png", encode_png(cv2.cvtColor(asset.sprite_rgba, cv2.COLOR_RGBA2BGRA))
-        )
+        write_member(folder, "sprite.png", encode_png(cv2.cvtColor(asset.sprite_rgba, cv2.COLOR_RGBA2BGRA)))
     else:
         spec.update(kind="mesh", file="model.glb")
-        write_bytes_atomic(folder / "model.glb", asset.mesh.export(file_type="glb"))
+        write_member(folder, "model.glb", asset.mesh.export(file_type="glb"))
     spec["source"] = source
-    write_bytes_atomic(folder / "object.json", (json.dumps(spec, indent=2) + "\n").encode())
+    write_member(folder, "object.json", (json.dumps(spec, indent=2) + "\n").encode())
 
 
 def load_object(folder: Path) -> ObjectAsset:
@@ -199,19 +310,18 @@ def load_object(folder: Path) -> ObjectAsset:
         raise InputError(spec_path, f"expected format {FORMAT_NAME!r} version {FORMAT_VERSION}")
     name, category = (
         spec_text(spec_path, "name", spec.get("name")),
-        spec_text(spec_path, "category", spec.get("category")),
+        check_category(spec_path, spec.get("category")),
     )
-    file = spec_member(folder, spec_path, "file", spec.get("file"))
+    file = spec_member(folder, spec_path, OBJECT_FILE_FIELD, spec.get(OBJECT_FILE_FIELD))
     if spec.get("kind") == "sprite":
-        height_m = spec_number(spec_path, "height_m", spec.get("height_m"))
-        if height_m <= 0:
-            raise InputError(spec_path, f"'height_m' must be positive, got {height_m}")
+        height_m = check_height(spec_path, spec_number(spec_path, "height_m", spec.get("height_m")))
         bgra = read_image(file)
         if bgra.ndim != 3 or bgra.shape[2] != 4:
             raise InputError(file, "sprite must be an RGBA PNG")
         return sprite_asset(name, category, cv2.cvtColor(bgra, cv2.COLOR_BGRA2RGBA), height_m)
     if spec.get("kind") != "mesh":
-        raise InputError(spec_path, f"'kind' must be 'mesh' or 'sprite', got {spec.get('kind')!r}")
+        raise InputError(spec_path, f"'kind' must be 'mesh' or 'sprite', got {excerpt(spec.get('kind'))}")
     mesh = _load_trimesh(file)
-    _metric_material(mesh)
+    check_shape(file, mesh)
+    _metric_material(file, mesh)
     return ObjectAsset.from_mesh(name, category, mesh)

@@ -12,14 +12,15 @@ Layout::
     OUT/voc/000000.xml         with "voc": Pascal VOC annotations (see scene3d.writers.voc)
     OUT/bop/...                with "bop": BOP ground truth (see scene3d.writers.bop)
 
-Every file is written atomically, and an image's record only after its other files,
-so an image is complete exactly when its record exists. ``finish_dataset`` writes
-the whole-dataset files from the records.
+Every file is written atomically, inside the dataset folder (scene3d.io.files.write_member),
+and an image's record only after its other files, so an image is complete when its record
+exists; the record names each of its files with its size and SHA-256, so a later check
+(RecordFiles.checked) finds an image whose files were deleted or damaged since.
+``finish_dataset`` writes the whole-dataset files from the records.
 """
 
 from __future__ import annotations
 
-import json
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,7 +28,8 @@ from pathlib import Path
 import numpy as np
 
 from scene3d.composite import Composite
-from scene3d.io.files import json_bytes, write_bytes_atomic, write_chunks_atomic
+from scene3d.errors import InputError
+from scene3d.io.files import file_sha256, json_bytes, member_path, read_json, sha256_hex, write_member
 from scene3d.io.images import encode_jpeg, encode_png
 from scene3d.objects import ObjectAsset
 from scene3d.writers import bop
@@ -80,9 +82,26 @@ def _mask_png(mask: np.ndarray) -> bytes:
     return encode_png(mask.astype(np.uint8) * 255)
 
 
+def record_name(index: int) -> str:
+    """Image ``index``'s record, relative to the dataset folder."""
+    return f"records/{index:06d}.json"
+
+
 def record_path(folder: Path, index: int) -> Path:
     """Where image ``index``'s record lives."""
-    return folder / "records" / f"{index:06d}.json"
+    return Path(folder) / record_name(index)
+
+
+RECORD_KEYS = (
+    "index",
+    "scene_id",
+    "seed",
+    "objects_placed",
+    "shortfall_reason",
+    "coco_image",
+    "coco_annotations",
+)
+"""What every record holds, besides ``files`` (and ``bop`` when the dataset has BOP)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -141,14 +160,15 @@ def encode_image(index: int, composite: Composite, seed: list[int], spec: Datase
             "gt_info": [bop.gt_info_entry(a, composite.depth_m) for a in annotations],
             "camera": bop.camera_entry(composite.intrinsics),
         }
+    record["files"] = {name: {"bytes": len(data), "sha256": sha256_hex(data)} for name, data in files.items()}
     return EncodedImage(index, files, record)
 
 
 def write_encoded(folder: Path, image: EncodedImage) -> dict:
     """Write an encoded image into a dataset folder, its record last; return the record."""
     for relative, data in image.files.items():
-        write_bytes_atomic(folder / relative, data)
-    write_bytes_atomic(record_path(folder, image.index), json_bytes(image.record))
+        write_member(folder, relative, data)
+    write_member(folder, record_name(image.index), json_bytes(image.record))
     return image.record
 
 
@@ -175,8 +195,41 @@ class RecordFiles:
         return record_path(self.folder, index).is_file()
 
     def read(self, index: int) -> dict:
-        """Image ``index``'s record."""
-        return json.loads(record_path(self.folder, index).read_text())
+        """Image ``index``'s record (InputError naming it if it is not a JSON object)."""
+        record = read_json(record_path(self.folder, index))
+        if not isinstance(record, dict):
+            raise InputError(record_path(self.folder, index), "must hold a JSON object")
+        return record
+
+    def checked(self, index: int, bop_records: bool) -> dict | None:
+        """Image ``index``'s record if the image is intact: the record reads, has every key
+        (``bop`` too with ``bop_records``), and each file it names has the recorded size and
+        SHA-256; None otherwise (missing, damaged, or written by an older scene3d). InputError
+        if a path on the way is a symbolic link (see scene3d.io.files.member_path)."""
+        if not member_path(self.folder, record_name(index)).is_file():
+            return None
+        try:
+            record = self.read(index)
+        except InputError:
+            return None
+        keys = (*RECORD_KEYS, "files", *(("bop",) if bop_records else ()))
+        files = record.get("files")
+        if (
+            record.get("index") != index
+            or not all(key in record for key in keys)
+            or not isinstance(files, dict)
+        ):
+            return None
+        for name, expected in files.items():
+            path = member_path(self.folder, name)
+            if (
+                not isinstance(expected, dict)
+                or not path.is_file()
+                or path.stat().st_size != expected.get("bytes")
+                or file_sha256(path) != expected.get("sha256")
+            ):
+                return None
+        return record
 
 
 def finish_dataset(
@@ -184,8 +237,9 @@ def finish_dataset(
 ) -> None:
     """Write the whole-dataset files from every image's record. ``records`` (a list, or
     RecordFiles for large datasets) is iterated more than once; coco.json is streamed."""
-    write_chunks_atomic(
-        folder / "coco.json",
+    write_member(
+        folder,
+        "coco.json",
         coco_json_chunks(
             (r["coco_image"] for r in records),
             (r["coco_annotations"] for r in records),
@@ -194,7 +248,7 @@ def finish_dataset(
         ),
     )
     if "yolo" in spec.formats:
-        write_bytes_atomic(folder / "data.yaml", yolo_data_yaml(list(spec.categories)).encode())
+        write_member(folder, "data.yaml", yolo_data_yaml(list(spec.categories)).encode())
     if "bop" in spec.formats:
         _finish_bop(folder, records, spec, assets)
 
@@ -202,11 +256,10 @@ def finish_dataset(
 def _finish_bop(folder: Path, records: Iterable[dict], spec: DatasetSpec, assets: list[ObjectAsset]) -> None:
     """The BOP models and, per source scene, scene_gt / scene_gt_info / scene_camera."""
     by_name = {asset.name: asset for asset in assets}
-    models = folder / "bop" / "models"
     for obj_id, name in enumerate(spec.assets, start=1):
-        write_bytes_atomic(models / f"obj_{obj_id:06d}.ply", bop.model_ply(by_name[name]))
+        write_member(folder, f"bop/models/obj_{obj_id:06d}.ply", bop.model_ply(by_name[name]))
     info = {str(i): bop.model_info(by_name[name]) for i, name in enumerate(spec.assets, start=1)}
-    write_bytes_atomic(models / "models_info.json", json_bytes(info))
+    write_member(folder, "bop/models/models_info.json", json_bytes(info))
     keys = (("gt", "scene_gt"), ("gt_info", "scene_gt_info"), ("camera", "scene_camera"))
     per_scene: dict[str, dict[str, dict]] = {}
     for record in records:
@@ -216,6 +269,7 @@ def _finish_bop(folder: Path, records: Iterable[dict], spec: DatasetSpec, assets
     for number, scene_id in enumerate(spec.scenes):
         if scene_id not in per_scene:
             continue
-        scene_dir = folder / bop.scene_folder(number)
         for key, name in keys:
-            write_bytes_atomic(scene_dir / f"{name}.json", bop.scene_json(per_scene[scene_id][key]))
+            write_member(
+                folder, f"{bop.scene_folder(number)}/{name}.json", bop.scene_json(per_scene[scene_id][key])
+            )

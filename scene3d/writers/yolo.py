@@ -6,6 +6,8 @@ normalised by the image size; classes count from 0 in the dataset's category ord
 
 from __future__ import annotations
 
+import yaml
+
 from scene3d.annotate import Annotation
 
 
@@ -20,6 +22,7 @@ def yolo_labels(annotations: list[Annotation], categories: list[str], width: int
 
 
 def yolo_data_yaml(categories: list[str]) -> str:
-    """``data.yaml`` for a dataset whose root holds ``images/`` and ``labels/`` (train = val here)."""
-    names = "".join(f"  {index}: {name}\n" for index, name in enumerate(categories))
-    return f"path: .\ntrain: images\nval: images\nnames:\n{names}"
+    """``data.yaml`` for a dataset whose root holds ``images/`` and ``labels/`` (train = val here),
+    written by a YAML dumper, so every name reads back as the string it is (``no``, ``1``)."""
+    settings = {"path": ".", "train": "images", "val": "images", "names": dict(enumerate(categories))}
+    return yaml.safe_dump(settings, sort_keys=False, allow_unicode=True, width=1000)
