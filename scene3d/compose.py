@@ -17,9 +17,8 @@ from typing import Protocol
 
 import cv2
 import numpy as np
-from scipy import ndimage
 
-from scene3d.geometry import depth_noise_sigma_m
+from scene3d.geometry import depth_noise_sigma_m, fill_depth_holes
 from scene3d.scene import NO_READING
 
 
@@ -47,15 +46,6 @@ class OcclusionParams:
     def tolerance_m(self, scene_depth_m: np.ndarray) -> np.ndarray:
         """Per-pixel tolerance (H, W) in metres for a scene depth image (H, W)."""
         return np.maximum(self.min_tolerance_m, self.noise_sigmas * depth_noise_sigma_m(scene_depth_m))
-
-
-def fill_depth_holes(depth_m: np.ndarray) -> np.ndarray:
-    """Depth (H, W) with every hole set to the depth of its nearest pixel with a reading."""
-    holes = depth_m <= NO_READING
-    if not np.any(holes):
-        return depth_m
-    _, (rows, cols) = ndimage.distance_transform_edt(holes, return_indices=True)
-    return depth_m[rows, cols]
 
 
 def occluding_depth(scene_depth_m: np.ndarray, params: OcclusionParams) -> np.ndarray:

@@ -6,7 +6,7 @@ views (scene3d.synth.tabletop) make Composites; the writers (scene3d.writers) tu
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -28,6 +28,8 @@ class Composite:
             (scene3d.baseline) its Pastes.
         annotations: objects with at least one visible pixel.
         shortfall_reason: why fewer objects than asked were placed, else None.
+        placement_refusals: candidate positions refused, by reason (beyond the depth range,
+            too small to see).
     """
 
     scene_id: str
@@ -38,3 +40,4 @@ class Composite:
     placements: tuple
     annotations: tuple[Annotation, ...]
     shortfall_reason: str | None
+    placement_refusals: dict[str, int] = field(default_factory=dict)

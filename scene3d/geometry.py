@@ -19,7 +19,7 @@ from scipy.spatial import cKDTree
 from shapely.geometry import Polygon
 
 from scene3d.camera import Intrinsics
-from scene3d.scene import Scene
+from scene3d.scene import NO_READING, Scene
 
 SUPPORT_LABELS = ("counter", "table", "desk", "shelves")
 """Semantic classes that may carry objects: the RSS 2017 paper's counter, table and desk,
@@ -42,7 +42,8 @@ class PlaneParams:
             then narrows to three robust sigmas of the fit, but not below ``min_refit_band_m``.
         height_bin_m: bin width of the height histogram that finds level planes.
         min_camera_clearance_m: level planes lie at least this far below the camera.
-        min_floor_depth_m: an unlabelled lowest surface is the floor only this far below the camera.
+        min_floor_depth_m, min_furniture_m, below_floor_m, min_below_share: how the floor is
+            told from furniture without labels (see classify_floor).
         merge_distance_m, merge_angle_deg: a new plane this close to an earlier one, in
             about its direction, merges with it (real table tops bend by a few degrees).
         max_planes: planes extracted at most.
@@ -50,9 +51,17 @@ class PlaneParams:
         normal_tolerance_deg: a pixel's own surface normal is this close to its plane's.
         regrow_px: a surface region grows back this far through near-plane pixels whose
             normal is unknown or tilted less than ``regrow_max_tilt_deg`` from "up" (not walls).
+        bridge_px: pieces of one level plane join across depth holes narrower than twice this
+            (a glossy table top with half its readings missing is one surface).
+        min_reading_share: a joined region needs at least this share of its pixels on-plane readings.
+        min_facing_share: and this share of its readings with a normal within
+            ``normal_tolerance_deg`` of up (a wall crossing the plane's height has few).
         parallel_tolerance_deg: planes this close in direction count as parallel.
-        gravity_prior_deg: without known gravity, candidate floor/table normals lie within
-            this angle of the camera's -y axis (a roughly upright camera).
+        max_pitch_up_deg, level_pitch_deg, max_roll_deg, steep_prior, steep_pitch_deg,
+            steep_max_distance_m: the prior on the camera pose a candidate "up" implies,
+            when gravity is estimated (see ``_gravity_prior``).
+        known_refine_deg: a known gravity within this angle of the scene's level planes is
+            refined on them.
         min_area_m2: smallest support surface returned.
         min_pixels: smallest image region of a support surface.
         min_hole_px: smaller holes in a surface region are sensor dropouts, not obstacles.
@@ -73,6 +82,9 @@ class PlaneParams:
     height_bin_m: float = 0.01
     min_camera_clearance_m: float = 0.1
     min_floor_depth_m: float = 1.0
+    min_furniture_m: float = 0.3
+    below_floor_m: float = 0.15
+    min_below_share: float = 0.01
     merge_distance_m: float = 0.03
     merge_angle_deg: float = 6.0
     max_planes: int = 8
@@ -80,8 +92,17 @@ class PlaneParams:
     normal_tolerance_deg: float = 45.0
     regrow_px: int = 12
     regrow_max_tilt_deg: float = 70.0
+    bridge_px: int = 24
+    min_reading_share: float = 0.25
+    min_facing_share: float = 0.3
     parallel_tolerance_deg: float = 3.0
-    gravity_prior_deg: float = 60.0
+    max_pitch_up_deg: float = 30.0
+    level_pitch_deg: float = 45.0
+    max_roll_deg: float = 30.0
+    steep_prior: float = 0.5
+    steep_pitch_deg: float = 60.0
+    steep_max_distance_m: float = 2.0
+    known_refine_deg: float = 4.0
     min_area_m2: float = 0.1
     min_pixels: int = 400
     min_hole_px: int = 50
@@ -112,13 +133,17 @@ class Plane:
 class Gravity:
     """Gravity direction (unit, camera frame, pointing down) and how it was obtained.
 
-    ``confidence`` is 1 for a known gravity, the share of plane support that agrees
-    with the estimate when estimated, and 0 when the camera-axis prior was used.
+    ``source`` is "known", "known, refined on the level planes", "known (the level planes
+    disagree)", "planes" (estimated) or "camera-prior" (nothing to estimate it from).
+    ``confidence`` is 1 for a known gravity, the share of the candidate planes' score that
+    agrees with the estimate when estimated, and 0 when the camera-axis prior was used.
+    ``given_down`` is the known gravity the scene came with, where it had one.
     """
 
     down: np.ndarray
     source: str
     confidence: float
+    given_down: np.ndarray | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -196,6 +221,15 @@ def depth_noise_sigma_m(depth_m: np.ndarray | float) -> np.ndarray | float:
     return 0.0012 + 0.0019 * (np.asarray(depth_m) - 0.4) ** 2
 
 
+def fill_depth_holes(depth_m: np.ndarray) -> np.ndarray:
+    """Depth (H, W) with every hole set to the depth of its nearest pixel with a reading."""
+    holes = depth_m <= NO_READING
+    if not np.any(holes):
+        return depth_m
+    _, (rows, cols) = ndimage.distance_transform_edt(holes, return_indices=True)
+    return depth_m[rows, cols]
+
+
 def scene_points(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
     """Camera-frame points (H, W, 3) of every pixel and the boolean (H, W) mask of those with a reading."""
     return scene.intrinsics.backproject(scene.depth_m.astype(np.float64)), scene.valid_depth
@@ -233,10 +267,17 @@ def scene_cloud(scene: Scene, normal_stride_px: int = 2) -> SceneCloud:
     return SceneCloud(points, usable, np.where(usable[..., None], normals, 0.0))
 
 
+DISCONTINUITY_SHARE = 0.1
+"""A depth change of more than this share of the depth between two nearby pixels is a
+discontinuity: no surface normal is taken across it."""
+
+
 def _one_sided_difference(points_m: np.ndarray, step_px: int, axis: int) -> np.ndarray:
     """Point differences ``step_px`` apart along an image axis, taken on the side whose
     depth changes least, so a difference never spans a depth discontinuity if one side
-    stays on the surface. NaN where neither side has a reading."""
+    stays on the surface. NaN where neither side has a reading, or where both cross a
+    discontinuity (see DISCONTINUITY_SHARE: readings through holes in a glossy table
+    top, say, of what lies beyond it)."""
     s = step_px
     forward = np.full(points_m.shape, np.nan)
     backward = np.full(points_m.shape, np.nan)
@@ -247,7 +288,11 @@ def _one_sided_difference(points_m: np.ndarray, step_px: int, axis: int) -> np.n
         forward[:-s] = points_m[s:] - points_m[:-s]
         backward[s:] = points_m[s:] - points_m[:-s]
     use_backward = np.isnan(forward[..., 2]) | (np.abs(backward[..., 2]) < np.abs(forward[..., 2]))
-    return np.where(use_backward[..., None], backward, forward)
+    chosen = np.where(use_backward[..., None], backward, forward)
+    with np.errstate(invalid="ignore"):
+        across = np.abs(chosen[..., 2]) > DISCONTINUITY_SHARE * points_m[..., 2]
+    chosen[across] = np.nan
+    return chosen
 
 
 def pixel_normals(
@@ -419,41 +464,82 @@ def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.degrees(np.arccos(np.clip(a @ b / (np.linalg.norm(a) * np.linalg.norm(b)), -1, 1))))
 
 
-def estimate_gravity(scene: Scene, planes: list[Plane], params: PlaneParams = PlaneParams()) -> Gravity:
-    """The scene's gravity: known if the scene has it, else from horizontal plane normals.
+def _gravity_prior(plane: Plane, params: PlaneParams) -> float:
+    """How plausible a plane's normal (facing the camera) is as "up", by the camera pose it
+    implies: 1 for a camera pitched between ``max_pitch_up_deg`` up and ``level_pitch_deg``
+    down and rolled less than ``max_roll_deg``; falling linearly to ``steep_prior`` for a
+    camera looking straight down (a desk seen from above), where a plane farther than
+    ``steep_max_distance_m`` from a camera pitched down more than ``steep_pitch_deg`` is no
+    candidate (it is a wall the camera faces); to 0 at 15 degrees more pitch up or down (past
+    the vertical) or 30 more roll."""
+    normal = plane.normal
+    pitch = float(np.degrees(np.arctan2(-normal[2], -normal[1])))  # down is positive
+    roll = float(np.degrees(np.arcsin(np.clip(abs(normal[0]), 0.0, 1.0))))
+    roll_prior = float(np.clip((params.max_roll_deg + 30.0 - roll) / 30.0, 0.0, 1.0))
+    if pitch < -params.max_pitch_up_deg:
+        return roll_prior * float(np.clip((params.max_pitch_up_deg + 15.0 + pitch) / 15.0, 0.0, 1.0))
+    if pitch <= params.level_pitch_deg:
+        return roll_prior
+    if pitch > 105.0 or (pitch > params.steep_pitch_deg and plane.offset_m > params.steep_max_distance_m):
+        return 0.0
+    if pitch > 90.0:
+        return roll_prior * params.steep_prior * (105.0 - pitch) / 15.0
+    steep = (pitch - params.level_pitch_deg) / (90.0 - params.level_pitch_deg)
+    return roll_prior * (1.0 - (1.0 - params.steep_prior) * steep)
 
-    Without known gravity, planes whose camera-facing normal lies within
-    ``params.gravity_prior_deg`` of the camera's up axis (-y) are candidates; the
-    best-supported one fixes "up", and every plane within ``parallel_tolerance_deg``
-    of it refines the direction by a support-weighted mean. With no candidate the
-    camera's +y axis is returned with confidence 0.
+
+def estimate_gravity(scene: Scene, planes: list[Plane], params: PlaneParams = PlaneParams()) -> Gravity:
+    """The scene's gravity: known if the scene has it, else from the plane normals.
+
+    Without known gravity every plane is a candidate for "up" (its normal facing the camera),
+    over the whole sphere of directions: each scores its support times a prior on the camera
+    pose it implies (see ``_gravity_prior``), the best fixes "up", and every plane within
+    ``parallel_tolerance_deg`` of it refines the direction by a support-weighted mean; the
+    confidence is the share of the candidates' score that agrees with it. With no candidate
+    the camera's +y axis is returned with confidence 0.
     """
     if scene.gravity is not None:
         return Gravity(np.asarray(scene.gravity, dtype=np.float64), "known", 1.0)
     camera_up = np.array([0.0, -1.0, 0.0])
-    candidates = [p for p in planes if _angle_deg(p.normal, camera_up) <= params.gravity_prior_deg]
-    if not candidates:
+    scores = [p.support * _gravity_prior(p, params) for p in planes]
+    if not planes or max(scores) <= 0:
         return Gravity(-camera_up, "camera-prior", 0.0)
-    best = max(candidates, key=lambda p: p.support)
-    agreeing = [p for p in planes if _angle_deg(p.normal, best.normal) <= params.parallel_tolerance_deg]
-    up = sum(p.support * p.normal for p in agreeing)
+    best = planes[int(np.argmax(scores))]
+    agreeing = [
+        (p, score)
+        for p, score in zip(planes, scores, strict=True)
+        if _angle_deg(p.normal, best.normal) <= params.parallel_tolerance_deg
+    ]
+    up = sum(p.support * p.normal for p, _ in agreeing)
     up = up / np.linalg.norm(up)
-    confidence = sum(p.support for p in agreeing) / sum(p.support for p in candidates)
+    confidence = sum(score for _, score in agreeing) / sum(scores)
     return Gravity(-up, "planes", float(confidence))
 
 
 def refine_gravity(cloud: SceneCloud, gravity: Gravity, params: PlaneParams = PlaneParams()) -> Gravity:
-    """An estimated gravity refined on the level surfaces it reveals (floor, tables).
+    """Gravity refined on the level surfaces it reveals (floor, tables).
 
-    Each of the ``gravity_refine_planes`` best-supported level planes under the
-    current "up" is refitted by least squares on its upward-facing points (every third
-    pixel), and "up" becomes their point-weighted mean normal; twice. Known gravity and
-    the camera prior are returned unchanged.
+    Each of the ``gravity_refine_planes`` best-supported level planes under the current
+    "up" is refitted by least squares on its upward-facing points (every third pixel), and
+    "up" becomes their point-weighted mean normal; twice. An estimated gravity takes the
+    result. A known gravity (an accelerometer, SUN RGB-D's Rtilt) is often a few degrees
+    off the scene's own floor: it takes the result if the two agree within
+    ``known_refine_deg``, and keeps its value otherwise; the value it came with is kept in
+    ``Gravity.given_down`` either way. The camera prior is returned unchanged.
     """
-    if gravity.source != "planes":
+    if gravity.source == "camera-prior":
         return gravity
+    refined = _refit_up(cloud, -gravity.down, params)
+    if gravity.source == "planes":
+        return Gravity(-refined, gravity.source, gravity.confidence)
+    if _angle_deg(refined, -gravity.down) <= params.known_refine_deg:
+        return Gravity(-refined, "known, refined on the level planes", 1.0, gravity.down)
+    return Gravity(gravity.down, "known (the level planes disagree)", 1.0, gravity.down)
+
+
+def _refit_up(cloud: SceneCloud, up: np.ndarray, params: PlaneParams) -> np.ndarray:
+    """ "up" refitted on the largest level planes under it (see refine_gravity)."""
     points = cloud.points_m[::3, ::3]
-    up = -gravity.down
     for _ in range(2):
         facing = cloud.usable[::3, ::3] & (
             cloud.normals[::3, ::3] @ up >= np.cos(np.radians(params.normal_tolerance_deg))
@@ -469,7 +555,7 @@ def refine_gravity(cloud: SceneCloud, gravity: Gravity, params: PlaneParams = Pl
         if not np.any(total):
             break
         up = total / np.linalg.norm(total)
-    return Gravity(-up, gravity.source, gravity.confidence)
+    return up
 
 
 def _plane_frame(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -551,6 +637,17 @@ def _region_polygon(
         return None
     polygon = Polygon(outline, [h for h in holes if len(h) >= 3])
     return _largest_polygon(polygon if polygon.is_valid else shapely.make_valid(polygon))
+
+
+def _bridge_holes(region: np.ndarray, holes: np.ndarray, radius_px: int) -> np.ndarray:
+    """``region`` with the ``holes`` pixels that a morphological closing of radius ``radius_px``
+    fills: gaps of missing readings narrower than about twice the radius between its pieces
+    (never a pixel that has a reading elsewhere)."""
+    if radius_px < 1:
+        return region
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius_px + 1,) * 2)
+    closed = cv2.morphologyEx(region.astype(np.uint8), cv2.MORPH_CLOSE, kernel).astype(bool)
+    return region | (closed & holes)
 
 
 def _grow_within(region: np.ndarray, allowed: np.ndarray, steps: int) -> np.ndarray:
@@ -637,15 +734,21 @@ def support_surfaces(
     for plane in level_planes(cloud, up, params):
         tolerance = np.maximum(model_tolerance, 2.5 * plane.sigma_m)
         near = usable & (np.abs(heights + plane.offset_m) < tolerance) & ~taken
-        core = (near & facing_up).astype(np.uint8)
-        core = cv2.morphologyEx(cv2.morphologyEx(core, cv2.MORPH_CLOSE, kernel), cv2.MORPH_OPEN, kernel)
-        on_plane = _grow_within(core.astype(bool), near & not_vertical, params.regrow_px // stride) & ~taken
+        on_plane = near & not_vertical
+        on_plane = cv2.morphologyEx(on_plane.astype(np.uint8), cv2.MORPH_OPEN, kernel).astype(bool)
+        joined = _bridge_holes(on_plane, ~usable & ~taken, params.bridge_px // stride)
         count, components, stats, _ = cv2.connectedComponentsWithStats(
-            on_plane.astype(np.uint8), connectivity=8
+            joined.astype(np.uint8), connectivity=8
         )
+        readings = np.bincount(components[on_plane], minlength=count)
+        facing = np.bincount(components[on_plane & facing_up], minlength=count)
         axis_u, axis_v = _plane_frame(plane.normal)
         for component in range(1, count):
-            if stats[component, cv2.CC_STAT_AREA] * stride**2 < params.min_pixels:
+            area_px = stats[component, cv2.CC_STAT_AREA]
+            too_small = area_px * stride**2 < params.min_pixels
+            if too_small or readings[component] < params.min_reading_share * area_px:
+                continue
+            if facing[component] < params.min_facing_share * readings[component]:
                 continue
             region = components == component
             origin = points[region & usable].mean(axis=0)
@@ -677,25 +780,40 @@ def support_surfaces(
             )
     sparse = cloud.points_m[::4, ::4][cloud.usable[::4, ::4]]
     surfaces = [replace(s, free_height_m=free_height_m(s, sparse)) for s in surfaces]
-    return sorted(classify_floor(surfaces, params), key=lambda s: -s.area_m2)
+    return sorted(classify_floor(surfaces, cloud.points_m, cloud.usable, params), key=lambda s: -s.area_m2)
 
 
 def classify_floor(
-    surfaces: list[SupportSurface], params: PlaneParams = PlaneParams()
+    surfaces: list[SupportSurface],
+    points_m: np.ndarray | None = None,
+    usable: np.ndarray | None = None,
+    params: PlaneParams = PlaneParams(),
 ) -> list[SupportSurface]:
     """Surfaces marked floor or elevated, with their height above the floor where it is known.
 
-    The floor is what the labels call floor if any surface is labelled so; otherwise the
-    lowest surface, if it lies at least ``min_floor_depth_m`` below the camera (a camera
-    held by a person or robot is higher than that above the floor). Every surface on
-    the floor's plane (within ``merge_distance_m``) is floor.
+    The floor is what the labels call floor if any surface is labelled so. Otherwise it is the
+    lowest surface, unless the scene shows it is not: readings more than
+    ``below_floor_m`` below its plane outside its own region (the floor beyond a desk's edge,
+    a table's legs; glossy reflections inside a floor's region do not count) make it
+    furniture, and then no floor is seen. With another surface at least ``min_furniture_m``
+    above it, the lowest surface is the floor whatever the camera's height (a cart camera
+    0.9 m up seeing the floor and the cart top, a camera 2.5 m up); alone, it is the floor
+    only at least ``min_floor_depth_m`` below a camera that does not look down on it more
+    steeply than ``steep_pitch_deg`` (else it is a desk filling the view, as table-top
+    datasets see them: the support, not a floor). Every surface on the floor's plane (within
+    ``merge_distance_m``) is floor. ``points_m`` (H, W, 3) and ``usable`` (H, W) are the
+    scene's readings the cue below the lowest surface is taken from (none: no such cue).
     """
     if not surfaces:
         return []
     labelled = [s for s in surfaces if s.label == "floor"]
     lowest = max(labelled or surfaces, key=lambda s: s.camera_height_m)
-    if not labelled and lowest.camera_height_m < params.min_floor_depth_m:
-        return [replace(s, kind="elevated", height_above_floor_m=None) for s in surfaces]
+    if not labelled:
+        above = [s for s in surfaces if lowest.camera_height_m - s.camera_height_m >= params.min_furniture_m]
+        if _seen_below(lowest, points_m, usable, params) or (
+            not above and lowest.camera_height_m < params.min_floor_depth_m
+        ):
+            return [replace(s, kind="elevated", height_above_floor_m=None) for s in surfaces]
     floor = lowest.camera_height_m
     return [
         replace(
@@ -705,6 +823,18 @@ def classify_floor(
         )
         for s in surfaces
     ]
+
+
+def _seen_below(
+    surface: SupportSurface, points_m: np.ndarray | None, usable: np.ndarray | None, params: PlaneParams
+) -> bool:
+    """Whether readings outside the surface's region lie well below its plane (see classify_floor)."""
+    if points_m is None or usable is None:
+        return False
+    region = cv2.dilate(surface.mask.astype(np.uint8), np.ones((9, 9), np.uint8)).astype(bool)
+    candidates = usable & ~region
+    below = np.count_nonzero(surface.height_m(points_m[candidates]) < -params.below_floor_m)
+    return below >= params.min_below_share * np.count_nonzero(usable)
 
 
 def free_height_m(surface: SupportSurface, points_m: np.ndarray, cell_m: float = 0.05) -> float | None:
@@ -727,14 +857,22 @@ def free_height_m(surface: SupportSurface, points_m: np.ndarray, cell_m: float =
     return typical if np.isfinite(typical) else None
 
 
-def placement_surfaces(surfaces: list[SupportSurface]) -> list[SupportSurface]:
+def placement_surfaces(
+    surfaces: list[SupportSurface], params: PlaneParams = PlaneParams()
+) -> list[SupportSurface]:
     """The surfaces objects should go on: furniture rather than the floor.
 
     Surfaces labelled counter/table/desk/shelves when labels name any; otherwise the
-    elevated ones (see :func:`classify_floor`); otherwise all of them.
+    elevated ones at least ``min_furniture_m`` above the floor where it is seen (not a rug or
+    a fragment of the floor a few centimetres up; see :func:`classify_floor`); otherwise all.
     """
     labelled = [s for s in surfaces if s.label in SUPPORT_LABELS]
     if labelled:
         return labelled
-    elevated = [s for s in surfaces if s.kind == "elevated"]
-    return elevated or surfaces
+    furniture = [
+        s
+        for s in surfaces
+        if s.kind == "elevated"
+        and (s.height_above_floor_m is None or s.height_above_floor_m >= params.min_furniture_m)
+    ]
+    return furniture or surfaces

@@ -81,14 +81,25 @@ def analyse_scene(scene: Scene, params: PlaneParams = PlaneParams()) -> SceneGeo
     planes = [] if scene.gravity is not None else extract_planes(cloud, params)
     gravity = refine_gravity(cloud, estimate_gravity(scene, planes, params), params)
     surfaces = support_surfaces(scene, cloud, gravity, params)
-    targets = placement_surfaces(surfaces)
+    targets = placement_surfaces(surfaces, params)
     if not targets:
-        raise InputError(
-            scene.scene_id,
-            f"no support surface found (no upward-facing level surface of at least {params.min_area_m2} m^2 "
-            "below the camera)",
-        )
+        raise InputError(scene.scene_id, _no_support_reason(gravity, params))
     return SceneGeometry(gravity, tuple(planes), tuple(surfaces), tuple(targets))
+
+
+def _no_support_reason(gravity: Gravity, params: PlaneParams) -> str:
+    """Why a scene has no support surface, naming the likely cause and the fix."""
+    fix = "give 'gravity' (the down direction in the camera frame) in scene.json"
+    if gravity.source == "camera-prior":
+        return (
+            "gravity could not be estimated: no plane in the depth (up to "
+            f"{params.max_depth_m} m) could be the floor or a table top; {fix}"
+        )
+    surface = f"no upward-facing level surface of at least {params.min_area_m2} m^2 below the camera"
+    if gravity.source == "planes":
+        estimate = f"the gravity estimated from its planes (confidence {gravity.confidence:.2f})"
+        return f"{surface} under {estimate}; if it is wrong, {fix}"
+    return f"{surface} under the scene's gravity ({gravity.source})"
 
 
 @dataclass(frozen=True)
@@ -221,10 +232,12 @@ def _accepted_objects(
     lighting: Lighting,
     params: CompositeParams,
     order: list[ObjectAsset] | None,
+    refusals: Counter[str],
 ) -> tuple[list[RenderedObject], str | None]:
     """Objects placed and rendered one at a time, each kept only if the visibility and
     overlap rules still hold for all; and why fewer than ``count`` were kept, if so.
-    Each object is drawn from ``assets``, or is the next of ``order`` if given."""
+    Each object is drawn from ``assets``, or is the next of ``order`` if given; candidate
+    positions refused for range or size are counted in ``refusals``."""
     space = prepared.space
     if count > 0 and (not space.surfaces or not assets):
         return [], "no support surface" if not space.surfaces else "no objects to place"
@@ -234,7 +247,7 @@ def _accepted_objects(
         placed = tuple(o.placement for o in accepted)
         asset = assets[int(rng.integers(len(assets)))] if order is None else order[len(accepted)]
         with stage("placement"):
-            placement = place_asset(space, asset, rng, params.placement, placed)
+            placement = place_asset(space, asset, rng, params.placement, placed, refusals)
         if placement is None:
             reason = f"no free spot for {asset.name}"
         else:
@@ -308,8 +321,9 @@ def make_composite(
     if prepared is None:
         prepared = prepare_scene(scene, geometry, params)
     lighting = Lighting(key_direction=tuple(geometry.gravity.down), key_intensity=params.lighting_intensity)
+    refusals: Counter[str] = Counter()
     objects, reason = _accepted_objects(
-        scene, prepared, assets, count, rng, renderer, lighting, params, order
+        scene, prepared, assets, count, rng, renderer, lighting, params, order, refusals
     )
     with stage("compose"):
         instances = _visible_instances(prepared.occlusion, objects)
@@ -335,4 +349,5 @@ def make_composite(
             placements,
             tuple(annotations),
             reason,
+            dict(sorted(refusals.items())),
         )

@@ -10,6 +10,7 @@ footprint is the disc of the asset's ``footprint_radius_m`` around the base cent
 from __future__ import annotations
 
 import functools
+from collections import Counter
 from dataclasses import dataclass
 
 import numpy as np
@@ -44,6 +45,10 @@ class PlacementParams:
             counts as support there).
         hidden_support_gap_m: a footprint point on hidden support must lie this close to a
             plane point known to be hidden behind something standing on the surface.
+        max_depth_m: objects stand no farther from the camera (z, metres) than this: the
+            range planes are fitted in (scene3d.geometry.PlaneParams.max_depth_m).
+        min_projected_px: nor where their size (the larger of height and footprint
+            diameter) would span fewer pixels than this.
     """
 
     clearance_m: float = 0.02
@@ -53,6 +58,8 @@ class PlacementParams:
     upright_probability: float = 0.8
     positions: str = "area"
     hidden_support_gap_m: float = 0.02
+    max_depth_m: float = 3.5
+    min_projected_px: float = 16.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -166,6 +173,7 @@ class PlacementSpace:
 
     Attributes:
         surfaces: the target support surfaces.
+        focal_px: the camera's focal length (geometric mean of fx and fy), pixels.
         pixel_indices: per surface, the flat image indices (N,) of its mask pixels.
         pixel_uv_m: per surface, plane coordinates (N, 2) where those pixels' rays meet it.
         obstacles: per surface, the scene points more than ``clearance_m`` above it.
@@ -177,6 +185,7 @@ class PlacementSpace:
     """
 
     surfaces: tuple[SupportSurface, ...]
+    focal_px: float
     pixel_indices: tuple[np.ndarray, ...]
     pixel_uv_m: tuple[np.ndarray, ...]
     obstacles: tuple[_Obstacles, ...]
@@ -253,6 +262,7 @@ def placement_space(
         evidence.append(_plane_evidence(rays, points, surface, hulls[-1], clearance_m))
     return PlacementSpace(
         tuple(surfaces),
+        float(np.sqrt(scene.intrinsics.fx * scene.intrinsics.fy)),
         tuple(pixel_indices),
         tuple(pixel_uv),
         tuple(_obstacles(points, s, clearance_m) for s in surfaces),
@@ -337,18 +347,32 @@ def place_asset(
     rng: np.random.Generator,
     params: PlacementParams,
     placed: tuple[Placement, ...],
+    refusals: Counter[str] | None = None,
 ) -> Placement | None:
     """A placement of ``asset`` clear of the scene and of ``placed``, or None after the attempts.
 
-    Base centres are drawn as ``params.positions`` says. The footprint disc is supported
-    (see PlacementSpace), meets no other object's cylinder, and contains no scene point
-    between ``clearance_m`` and the object's height (plus margin) above the surface.
+    Base centres are drawn as ``params.positions`` says. A position beyond ``max_depth_m`` or
+    where the object would look smaller than ``min_projected_px`` is refused, and counted in
+    ``refusals`` (by reason) if given. The footprint disc is supported (see PlacementSpace),
+    meets no other object's cylinder, and contains no scene point between ``clearance_m`` and
+    the object's height (plus margin) above the surface.
     """
     rest = _choose_rest(asset, rng, params.upright_probability)
     radius = rest.footprint_radius_m + params.margin_m
+    size_m = max(rest.height_m, 2.0 * rest.footprint_radius_m)
     for _ in range(params.attempts_per_object):
         index, uv = _draw_position(space, rng, params.positions)
         surface = space.surfaces[index]
+        depth = float(surface.from_plane_uv(uv)[2])
+        refusal = None
+        if depth > params.max_depth_m:
+            refusal = f"farther than {params.max_depth_m:g} m"
+        elif space.focal_px * size_m < params.min_projected_px * depth:
+            refusal = f"smaller than {params.min_projected_px:g} px"
+        if refusal is not None:
+            if refusals is not None:
+                refusals[refusal] += 1
+            continue
         if asset.is_sprite:
             jitter = np.radians(params.sprite_yaw_jitter_deg)
             yaw = facing_yaw(surface, uv) + float(rng.uniform(-jitter, jitter))

@@ -128,3 +128,43 @@ def furnished_room(
         planes[name] = (-gravity, float(gravity @ point))
     scene = Scene("furnished_room", rgb, depth.astype(np.float32), NYU)
     return scene, Truth(gravity, planes, camera_from_world), hits.normals
+
+
+def look_down_at(
+    target: tuple[float, float, float], height_above_m: float, pitch_deg: float, roll_deg: float = 0.0
+) -> np.ndarray:
+    """World-from-camera pose ``height_above_m`` above ``target``, pitched down by ``pitch_deg``,
+    its optical axis through the target (the camera stands on the -y side of it)."""
+    back = height_above_m / np.tan(np.radians(pitch_deg))
+    position = (target[0], target[1] - back, target[2] + height_above_m)
+    return camera_pose(position, pitch_deg, roll_deg)
+
+
+def support_frame(
+    world_from_camera: np.ndarray,
+    furniture: list[tuple[tuple[float, float, float], tuple[float, float, float]]],
+    seed: int = 0,
+    tilt_known_gravity_deg: float | None = None,
+) -> tuple[Scene, np.ndarray]:
+    """A floor and boxes of furniture (world corners, metres), seen from ``world_from_camera``
+    with Kinect-like noise and 1 mm quantisation. With ``tilt_known_gravity_deg`` the scene
+    carries a known gravity that far off the truth (as an accelerometer may be). Returns the
+    scene and the true gravity (camera frame)."""
+    meshes = [box((-6, -6, -0.1), (6, 8, 0.0)), *(box(low, high) for low, high in furniture)]
+    hits = raycast(NYU, meshes, world_from_camera)
+    rng = np.random.default_rng(seed)
+    depth = hits.depth_m.astype(np.float64)
+    depth = depth + rng.normal(0.0, 1.0, depth.shape) * depth_noise_sigma_m(depth)
+    depth = np.round(depth * 1000.0) / 1000.0
+    depth[(hits.mesh_index < 0) | (depth > 6.0)] = 0.0
+    camera_from_world = np.linalg.inv(world_from_camera)
+    gravity = camera_from_world[:3, :3] @ np.array([0.0, 0.0, -1.0])
+    known = None
+    if tilt_known_gravity_deg is not None:
+        axis = np.cross(gravity, [1.0, 0.3, 0.0])
+        known = (
+            trimesh.transformations.rotation_matrix(np.radians(tilt_known_gravity_deg), axis)[:3, :3]
+            @ gravity
+        )
+    rgb = np.full((*depth.shape, 3), 128, np.uint8)
+    return Scene("support_frame", rgb, depth.astype(np.float32), NYU, gravity=known), gravity

@@ -17,9 +17,9 @@ from scene3d.compose import (
     OcclusionParams,
     PoissonBlender,
     composite_depth,
-    fill_depth_holes,
     visible_instances,
 )
+from scene3d.geometry import fill_depth_holes
 
 
 def test_tolerance_grows_with_depth() -> None:

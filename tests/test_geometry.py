@@ -126,17 +126,21 @@ def test_real_tabletop_surface_is_the_table(realdata) -> None:
 
 def test_surfaces_never_extend_behind_what_the_camera_saw() -> None:
     # a wall just above the counter lies within the noise tolerance of the counter plane;
-    # its pixels must not push the counter polygon behind the wall
-    from scene3d.compose import OcclusionParams, fill_depth_holes
+    # its pixels must not push the counter polygon behind the wall. Outline vertices on depth
+    # holes (surfaces are joined across them) saw nothing, so only those beside a reading count.
+    from scene3d.compose import OcclusionParams
     from scene3d.io.catalog import load_scene
 
     scene = load_scene("demo_kitchen_0001")
     # the farthest reading around each pixel: an outline vertex beside an occluder rounds either way
-    depth = cv2.dilate(fill_depth_holes(scene.depth_m), np.ones((3, 3), np.uint8))
+    depth = cv2.dilate(scene.depth_m, np.ones((3, 3), np.uint8))
     tolerance = OcclusionParams().tolerance_m(depth)
+    checked = 0
     for surface in analyse_scene(scene).targets:
         vertices = surface.from_plane_uv(surface.polygon_uv_m)
         pixels = np.clip(np.round(scene.intrinsics.project(vertices)).astype(int), 0, [639, 479])
         seen = depth[pixels[:, 1], pixels[:, 0]]
-        behind = vertices[:, 2] - seen - tolerance[pixels[:, 1], pixels[:, 0]]
+        behind = (vertices[:, 2] - seen - tolerance[pixels[:, 1], pixels[:, 0]])[seen > 0]
+        checked += behind.size
         assert np.all(behind <= 0.01), f"{surface.label}: outline {behind.max():.3f} m behind the scene"
+    assert checked > 50

@@ -31,7 +31,8 @@ def test_cans_rest_on_the_real_table(realdata, renderer, positions: str) -> None
     table_plane = geometry.targets[0].offset_m
     on_table = tuple(s for s in geometry.targets if s.offset_m == table_plane)
     geometry = replace(geometry, targets=on_table)
-    params = CompositeParams(placement=PlacementParams(positions=positions))
+    # standing cans: a lying can's origin (its base centre) is a radius above the table
+    params = CompositeParams(placement=PlacementParams(positions=positions, upright_probability=1.0))
     composite = make_composite(
         scene, geometry, [soda_can(0)], 6, np.random.default_rng(3), renderer, params=params
     )
@@ -91,3 +92,40 @@ def test_bundlefusion_frame_loads_as_a_scene_folder_in_millimetres(realdata, tmp
     scene = load_scene_folder(tmp_path)
     assert np.median(scene.depth_m[scene.valid_depth]) == pytest.approx(1.6, abs=0.05)
     assert (~scene.valid_depth).mean() == pytest.approx(0.03, abs=0.01)
+
+
+def dining_folder(realdata, tmp_path, depth: str = "depth_raw.png"):
+    """The NYU labeled-set dining room as a plain scene folder: colour, raw depth, the crop's
+    intrinsics; no labels, no gravity."""
+    source = realdata / "scenes" / "nyu_dining_cropped"
+    folder = tmp_path / "nyu_dining_cropped"
+    folder.mkdir()
+    shutil.copyfile(source / "color.png", folder / "color.png")
+    shutil.copyfile(source / depth, folder / "depth.png")
+    intrinsics = {"fx": 518.8579, "fy": 519.4696, "cx": 285.58, "cy": 208.74, "width": 560, "height": 425}
+    spec = {
+        "format": "scene3d-folder", "version": 1, "color": "color.png", "depth": "depth.png",
+        "depth_scale_m": 0.001, "intrinsics": intrinsics,
+    }  # fmt: skip
+    (folder / "scene.json").write_text(json.dumps(spec))
+    return folder
+
+
+def test_the_glossy_dining_table_with_raw_depth_is_one_surface_and_carries_the_objects(
+    realdata, tmp_path, renderer
+) -> None:
+    scene = load_scene_folder(dining_folder(realdata, tmp_path))
+    assert 0.15 < (~scene.valid_depth).mean() < 0.2  # the raw depth's holes, most on the table top
+    geometry = analyse_scene(scene)
+    floor = [s for s in geometry.surfaces if s.kind == "floor"]
+    assert floor and floor[0].camera_height_m == pytest.approx(1.34, abs=0.02)
+    table = max(geometry.targets, key=lambda s: s.area_m2)
+    assert table.height_above_floor_m == pytest.approx(0.77, abs=0.02)
+    assert table.area_m2 > 2.0  # one surface (NYU's inpainted depth gives about 3 m^2), not fragments
+    for u, v in [(310, 180), (350, 150), (370, 170)]:  # the bare table top, by eye
+        assert table.mask[v, u], f"table pixel ({u}, {v}) not in the table surface"
+    composite = make_composite(scene, geometry, [soda_can(0), mug(0)], 5, np.random.default_rng(1), renderer)
+    assert len(composite.placements) == 5
+    for placement in composite.placements:
+        assert geometry.targets[placement.surface_index].height_above_floor_m == pytest.approx(0.77, abs=0.02)
+        assert placement.pose[2, 3] <= 3.5

@@ -37,6 +37,7 @@ def planes_summary(scene: Scene, geometry: SceneGeometry) -> dict:
             "down": _rounded(geometry.gravity.down),
             "source": geometry.gravity.source,
             "confidence": round(geometry.gravity.confidence, 3),
+            "given_down": None if (given := geometry.gravity.given_down) is None else _rounded(given),
         },
         "planes": [
             {"normal": _rounded(p.normal), "offset_m": round(p.offset_m, 4), "support": p.support}
