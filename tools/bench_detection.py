@@ -35,6 +35,7 @@ import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+import scene3d
 from scene3d.detection.data import AugmentParams
 from scene3d.detection.experiment import Experiment, difference_markdown, run_experiment, table_markdown
 from scene3d.detection.train import TrainParams
@@ -101,10 +102,22 @@ class Clock:
         print(f"[{now - self.started:7.1f} s] {name}: {now - since:.1f} s", flush=True)
 
 
+def code_fingerprint() -> str:
+    """A hash of scene3d's source: cached renders and datasets are remade when the code changes."""
+    digest = hashlib.sha256()
+    for path in sorted(Path(scene3d.__file__).parent.rglob("*.py")):
+        digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
+CODE = code_fingerprint()
+
+
 def cached(out: Path, name: str, key: dict, make) -> None:
-    """Run ``make()`` unless the cache at ``out/cache/<name>.json`` says it ran with ``key``."""
+    """Run ``make()`` unless the cache at ``out/cache/<name>.json`` says it ran with ``key``
+    and the same scene3d code."""
     stamp = out / "cache" / f"{name}.json"
-    digest = hashlib.sha256(json_bytes(key)).hexdigest()
+    digest = hashlib.sha256(json_bytes({**key, "code": CODE})).hexdigest()
     if stamp.is_file() and json.loads(stamp.read_text()).get("key") == digest:
         return
     make()
