@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import html
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -166,6 +166,7 @@ def compare(
     """Run the 3D compositor and each 2D variant; write each method's dataset under ``out``
     (``out/3D``, ``out/SP-BL-SS``, ...), ``out/comparison.json`` and ``out/report.html``."""
     spec = DatasetSpec.for_assets(assets, (scene.scene_id,))
+    params = replace(params, sensor_depth=False)  # the yardstick is the geometry, not the sensor
     prepared = prepare_scene(scene, geometry, params)
     views = {a.name: object_views(a, renderer) for a in assets}
     for asset in assets:

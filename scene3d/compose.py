@@ -18,8 +18,8 @@ from typing import Protocol
 import cv2
 import numpy as np
 
-from scene3d.geometry import depth_noise_sigma_m, fill_depth_holes
 from scene3d.scene import NO_READING
+from scene3d.sensor import depth_noise_sigma_m, fill_depth_holes
 
 
 class HolePolicy(enum.Enum):

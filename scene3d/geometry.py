@@ -19,7 +19,8 @@ from scipy.spatial import cKDTree
 from shapely.geometry import Polygon
 
 from scene3d.camera import Intrinsics
-from scene3d.scene import NO_READING, Scene
+from scene3d.scene import Scene
+from scene3d.sensor import depth_noise_sigma_m
 
 SUPPORT_LABELS = ("counter", "table", "desk", "shelves")
 """Semantic classes that may carry objects: the RSS 2017 paper's counter, table and desk,
@@ -211,23 +212,6 @@ class SupportSurface:
     def height_m(self, points_m: np.ndarray) -> np.ndarray:
         """Signed height (...,) of camera-frame points (..., 3) above the plane."""
         return points_m @ self.normal + self.offset_m
-
-
-def depth_noise_sigma_m(depth_m: np.ndarray | float) -> np.ndarray | float:
-    """Axial noise standard deviation of a Kinect-class sensor at z-depth ``depth_m``.
-
-    The quadratic model of Nguyen, Izadi and Lovell (2012), for a surface facing the camera.
-    """
-    return 0.0012 + 0.0019 * (np.asarray(depth_m) - 0.4) ** 2
-
-
-def fill_depth_holes(depth_m: np.ndarray) -> np.ndarray:
-    """Depth (H, W) with every hole set to the depth of its nearest pixel with a reading."""
-    holes = depth_m <= NO_READING
-    if not np.any(holes):
-        return depth_m
-    _, (rows, cols) = ndimage.distance_transform_edt(holes, return_indices=True)
-    return depth_m[rows, cols]
 
 
 def scene_points(scene: Scene) -> tuple[np.ndarray, np.ndarray]:

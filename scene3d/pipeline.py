@@ -58,6 +58,7 @@ from scene3d.placement import (
 )
 from scene3d.render import Lighting, Renderer, canvas_window
 from scene3d.scene import Scene
+from scene3d.sensor import DepthSensor, measure_depth_sensor, simulate_readings
 from scene3d.timing import stage
 
 
@@ -112,6 +113,8 @@ class CompositeParams:
         colour_match: strength of :func:`scene3d.appearance.match_colour` (0 = off).
         shadows: contact shadows (strength 0 = off).
         sensor: blur and noise matched to the background, or None for none.
+        sensor_depth: the objects' depth read as the scene's depth sensor would (noise,
+            quantisation, holes; see scene3d.sensor) rather than exact; annotations stay exact.
         min_visib_fract: an object less visible than this (counting the part beyond the
             image border as hidden), or one making an earlier object so, is re-drawn.
         max_overlap: if set, the RSS 2017 paper's occlusion cap: no two objects'
@@ -127,6 +130,7 @@ class CompositeParams:
     colour_match: float = 0.3
     shadows: ShadowParams = field(default_factory=ShadowParams)
     sensor: SensorParams | None = field(default_factory=SensorParams)
+    sensor_depth: bool = True
     min_visib_fract: float = 0.1
     max_overlap: float | None = None
     rejection_budget: int = 20
@@ -140,11 +144,13 @@ class ScenePreparation:
         space: where objects may stand (over the geometry's target surfaces).
         occlusion: the scene depth objects are z-tested against.
         sensor: the background's blur and noise (None when sensor effects are off).
+        depth_sensor: the errors of the scene's depth sensor (None when sensor depth is off).
     """
 
     space: PlacementSpace
     occlusion: OcclusionReference
     sensor: SensorProfile | None
+    depth_sensor: DepthSensor | None
 
 
 def prepare_scene(scene: Scene, geometry: SceneGeometry, params: CompositeParams) -> ScenePreparation:
@@ -153,7 +159,17 @@ def prepare_scene(scene: Scene, geometry: SceneGeometry, params: CompositeParams
         placement_space(scene, geometry.targets, params.placement.clearance_m),
         occlusion_reference(scene.depth_m, params.occlusion),
         sensor_profile(scene.rgb) if params.sensor is not None else None,
+        scene_depth_sensor(scene, geometry) if params.sensor_depth else None,
     )
+
+
+def scene_depth_sensor(scene: Scene, geometry: SceneGeometry) -> DepthSensor:
+    """The depth sensor the scene's readings show (scene3d.sensor.measure_depth_sensor), its noise
+    measured on the target surfaces."""
+    surfaces = np.zeros(scene.depth_m.shape, bool)
+    for surface in geometry.targets:
+        surfaces |= surface.mask
+    return measure_depth_sensor(scene.depth_m, surfaces)
 
 
 @dataclass(frozen=True, eq=False)
@@ -332,6 +348,11 @@ def make_composite(
         if params.sensor is not None:
             layers = match_sensor(layers, instances, prepared.sensor, rng, params.sensor)
         placements = tuple(o.placement for o in objects)
+        depth = composite_depth(
+            scene.depth_m, instances, [o.depth_m for o in objects], [o.layer.origin_xy for o in objects]
+        )
+        if prepared.depth_sensor is not None:
+            depth = simulate_readings(depth, instances > 0, scene.intrinsics, prepared.depth_sensor, rng)
         annotations = annotate(
             instances,
             [o.silhouette for o in objects],
@@ -343,9 +364,7 @@ def make_composite(
             scene.intrinsics,
             blender.blend(background, layers, instances),
             instances,
-            composite_depth(
-                scene.depth_m, instances, [o.depth_m for o in objects], [o.layer.origin_xy for o in objects]
-            ),
+            depth,
             placements,
             tuple(annotations),
             reason,

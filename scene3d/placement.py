@@ -18,9 +18,10 @@ import shapely
 from scipy.spatial import cKDTree
 from shapely.geometry import Polygon
 
-from scene3d.geometry import SupportSurface, depth_noise_sigma_m
+from scene3d.geometry import SupportSurface
 from scene3d.objects import ObjectAsset, RestingPose
 from scene3d.scene import Scene
+from scene3d.sensor import depth_noise_sigma_m
 
 POSITIONS = ("area", "pixels")
 """How base centres may be drawn (see PlacementParams.positions)."""

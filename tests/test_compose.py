@@ -19,7 +19,7 @@ from scene3d.compose import (
     composite_depth,
     visible_instances,
 )
-from scene3d.geometry import fill_depth_holes
+from scene3d.sensor import fill_depth_holes
 
 
 def test_tolerance_grows_with_depth() -> None:

@@ -37,7 +37,11 @@ def scene_and_geometry(name: str):
 )
 def test_composite_invariants(renderer, seed: int, count: int, name: str) -> None:
     scene, geometry = scene_and_geometry(name)
-    composite = make_composite(scene, geometry, ASSETS, count, np.random.default_rng(seed), renderer)
+    # the exact object depth: what visibility is decided on (the sensor's readings are tested apart)
+    params = CompositeParams(sensor_depth=False)
+    composite = make_composite(
+        scene, geometry, ASSETS, count, np.random.default_rng(seed), renderer, params=params
+    )
     tolerance = OcclusionParams().tolerance_m(scene.depth_m)
     masks = [a.mask for a in composite.annotations]
     # visible masks are disjoint and each is exactly the instance map's pixels
