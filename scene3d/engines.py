@@ -82,8 +82,9 @@ class InProcessEngine:
 @contextlib.contextmanager
 def _stop_signals_blocked() -> Iterator[None]:
     """Hold back STOP_SIGNALS in this thread for the block (one that arrives meanwhile is
-    delivered after it). A worker process started in the block starts with them blocked,
-    until _worker_setup ignores them: none dies of, or prints a traceback for, a signal
+    delivered after it). A process started in the block starts with them blocked: a worker
+    until _worker_setup ignores them, multiprocessing's resource tracker for good (it
+    ignores SIGINT and SIGTERM itself). None dies of, or prints a traceback for, a signal
     sent to the whole process group."""
     previous = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
     try:
@@ -142,12 +143,13 @@ class ProcessEngine(_NumberedEngine):
         self.pool = self._start()
 
     def _start(self) -> concurrent.futures.ProcessPoolExecutor:
-        return concurrent.futures.ProcessPoolExecutor(
-            self.workers,
-            multiprocessing.get_context("spawn"),
-            _worker_setup,
-            (os.getpid(), self.initializer, self.initargs),
-        )
+        with _stop_signals_blocked():  # the pool may start multiprocessing's resource tracker
+            return concurrent.futures.ProcessPoolExecutor(
+                self.workers,
+                multiprocessing.get_context("spawn"),
+                _worker_setup,
+                (os.getpid(), self.initializer, self.initargs),
+            )
 
     def _run(self, function: Callable, numbered: list[tuple[int, Any]]) -> Iterator[tuple[int, Any]]:
         """(number, result) pairs as tasks finish, rebuilding the pool when a worker dies."""

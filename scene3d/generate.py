@@ -414,16 +414,14 @@ def _prepare_output(out: Path, config: JobConfig, inputs: dict, resume: bool, bo
         if not job_file.is_file():
             raise InputError(out, "has no job.json, so there is no job to resume")
         _check_resumable(job_file, config, inputs)
+        stored = RecordFiles(out, config.images)
+        records = [stored.checked(index, bop_records) for index in range(config.images)]
         _remove_partial_files(out)
         (out / "manifest.json").unlink(missing_ok=True)
-        stored = RecordFiles(out, config.images)
-        done = []
-        for index in range(config.images):
-            record = stored.checked(index, bop_records)
+        for index, record in enumerate(records):
             if record is None:
                 record_path(out, index).unlink(missing_ok=True)
-            done.append(None if record is None else _Brief.of(record))
-        return done
+        return [None if record is None else _Brief.of(record) for record in records]
     if not folder_is_empty(out):
         hint = "pass --resume to finish it" if job_file.is_file() else "pass --overwrite to replace it"
         raise InputError(out, f"already exists and is not empty ({hint})")

@@ -1,4 +1,4 @@
-"""Fault injection: killed workers, killed jobs at random moments, a full disk.
+"""Fault injection: killed workers, killed jobs at random moments, stop signals, a full disk.
 
 Whatever happens, every visible file of the output folder is complete (it has the bytes
 the uninterrupted job writes), only a finished job has a manifest, and ``--resume``
@@ -7,13 +7,14 @@ finishes the job with exactly the uninterrupted bytes.
 
 from __future__ import annotations
 
-import errno
+import contextlib
 import os
 import random
 import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
@@ -22,12 +23,15 @@ import scene3d.io.files
 from scene3d.generate import JobConfig, generate
 
 from tests_support import (
+    FullDisk,
     KillOnce,
     assert_partial_tree,
     assert_same_tree,
+    process_group,
     processes,
     records_written,
     run_cli,
+    wait_until,
 )
 
 JOB = JobConfig(
@@ -111,42 +115,16 @@ def test_ctrl_c_stops_the_job_in_one_line_and_resume_finishes_it(reference: Path
     assert_same_tree(reference, out)
 
 
-class FullDisk:
-    """Stands in for the ``os`` module of scene3d.io.files: once ``budget`` bytes are
-    written, a write stores what fits and fails with ENOSPC, like a full file system."""
-
-    def __init__(self, budget: int) -> None:
-        self.budget = budget
-
-    def __getattr__(self, name: str):
-        return getattr(os, name)
-
-    def fdopen(self, fd: int, mode: str):
-        return _BudgetedFile(os.fdopen(fd, mode), self)
-
-
-class _BudgetedFile:
-    def __init__(self, handle, disk: FullDisk) -> None:
-        self.handle, self.disk = handle, disk
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.handle.close()
-
-    def write(self, data: bytes) -> int:
-        fits = max(0, min(len(data), self.disk.budget))
-        self.handle.write(data[:fits])
-        self.disk.budget -= fits
-        if fits < len(data):
-            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
-        return fits
-
-
-@pytest.mark.parametrize("budget_share", [0.0, 0.3, 0.97])
+@pytest.mark.parametrize(
+    ("budget_share", "hint"),
+    [
+        (0.0, "nothing was written; run the command again"),
+        (0.3, "what is written is complete, --resume finishes the job"),
+        (0.97, "what is written is complete, --resume finishes the job"),
+    ],
+)
 def test_a_full_disk_stops_the_job_in_one_line_and_resume_finishes_it(
-    reference: Path, tmp_path: Path, capsys, monkeypatch, budget_share: float
+    reference: Path, tmp_path: Path, capsys, monkeypatch, budget_share: float, hint: str
 ) -> None:
     total = sum(p.stat().st_size for p in reference.rglob("*") if p.is_file())
     out = tmp_path / "out"
@@ -154,10 +132,85 @@ def test_a_full_disk_stops_the_job_in_one_line_and_resume_finishes_it(
     code, _, err = run_cli(capsys, *ARGS, "--out", str(out))
     assert code == 1
     assert len(err.strip().splitlines()) == 1
-    assert "No space left on device" in err and str(out) in err and "--resume" in err
+    assert "No space left on device" in err and str(out) in err and err.strip().endswith(hint)
     assert_partial_tree(reference, out)
     monkeypatch.undo()
     again = "--resume" if (out / "job.json").is_file() else "--overwrite"
     code, _, err = run_cli(capsys, *ARGS, "--out", str(out), again)
     assert code == 0, err
     assert_same_tree(reference, out)
+
+
+def group_workers(pgid: int) -> list[int]:
+    """The spawned worker processes in the process group ``pgid``."""
+    found = []
+    for pid in process_group(pgid):
+        with contextlib.suppress(OSError):
+            if b"spawn_main" in Path(f"/proc/{pid}/cmdline").read_bytes():
+                found.append(pid)
+    return found
+
+
+@pytest.fixture
+def start_job() -> Iterator[Callable[..., subprocess.Popen]]:
+    """Starts 2-worker jobs, each in a new session (its own process group) with its pipes
+    captured, returning once it has finished an image with both workers running; whatever
+    is left of those groups after the test is killed."""
+    groups: list[int] = []
+
+    def start(out: Path, *prefix: str) -> subprocess.Popen:
+        command = [*prefix, sys.executable, "-m", "scene3d", *ARGS, "--workers", "2", "--out", str(out)]
+        process = subprocess.Popen(
+            command, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        )
+        groups.append(process.pid)
+        assert wait_until(lambda: records_written(out) >= 1, 180), "the job must finish an image"
+        assert wait_until(lambda: len(group_workers(process.pid)) == 2, 30)
+        return process
+
+    yield start
+    for pgid in groups:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(pgid, signal.SIGKILL)
+
+
+@pytest.mark.parametrize(
+    ("how", "status", "line"),
+    [
+        ("timeout -s TERM", 143, "scene3d: interrupted by SIGTERM"),
+        ("SIGTERM to the driver alone", 143, "scene3d: interrupted by SIGTERM"),
+        ("SIGHUP to the process group", 129, "scene3d: interrupted by SIGHUP"),
+    ],
+)
+def test_a_stop_signal_ends_the_job_and_every_process_in_one_line_and_resume_finishes_it(
+    reference: Path, tmp_path: Path, start_job, how: str, status: int, line: str
+) -> None:
+    out = tmp_path / "out"
+    if how.startswith("timeout"):
+        process = start_job(out, "timeout", "--preserve-status", "-s", "TERM", "600")
+        os.kill(process.pid, signal.SIGALRM)  # what timeout does when its time is up: TERM to the group
+    else:
+        process = start_job(out)
+        if how.endswith("alone"):
+            os.kill(process.pid, signal.SIGTERM)  # as Kubernetes stops a container
+        else:
+            os.killpg(process.pid, signal.SIGHUP)
+    _, err = process.communicate(timeout=60)  # returns only once nothing holds the pipes
+    assert process.returncode == status
+    assert err.splitlines() == [f"{line}; what is written is complete, --resume finishes the job"]
+    assert wait_until(lambda: process_group(process.pid) == [], 10), "no process of the job may remain"
+    assert_partial_tree(reference, out)
+    finished = subprocess.run(
+        [sys.executable, "-m", "scene3d", *ARGS, "--out", str(out), "--resume"],
+        capture_output=True,
+        text=True,
+    )
+    assert finished.returncode == 0, finished.stderr
+    assert_same_tree(reference, out)
+
+
+def test_workers_die_with_a_driver_killed_outright(tmp_path: Path, start_job) -> None:
+    process = start_job(tmp_path / "out")
+    os.kill(process.pid, signal.SIGKILL)
+    process.communicate(timeout=60)
+    assert wait_until(lambda: process_group(process.pid) == [], 10), "the workers must die with their driver"

@@ -1,7 +1,9 @@
 """Fuzzing the loaders: damaged versions of real, valid inputs either load or raise InputError
-naming the file, never anything else. Each loader gets a bounded number of examples
-(FUZZ_EXAMPLES, fixed ones: the run is repeatable), so the module takes well under a minute
-in CI; SCENE3D_FUZZ_EXAMPLES=2000 (and SCENE3D_FUZZ_RANDOM=1 for new examples) fuzzes longer."""
+naming the file, never anything else; JSON and YAML files with a key twice, nested deeper
+than MAX_NESTING or larger than their limit get that InputError. Each loader gets a bounded
+number of examples (FUZZ_EXAMPLES, fixed ones: the run is repeatable), so the module takes
+well under a minute in CI; SCENE3D_FUZZ_EXAMPLES=2000 (and SCENE3D_FUZZ_RANDOM=1 for new
+examples) fuzzes longer."""
 
 from __future__ import annotations
 
@@ -17,9 +19,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+import scene3d.io.files
 from scene3d.errors import InputError
 from scene3d.io.catalog import assets_dir
-from scene3d.io.files import read_settings
+from scene3d.io.files import MAX_NESTING, nesting, read_settings
 from scene3d.io.folder import load_scene_folder
 from scene3d.io.images import encode_png, read_image
 from scene3d.io.nyu_raw import read_disparity_pgm
@@ -222,3 +225,85 @@ def test_object_folder_description_of_any_shape(scratch: Path, object_folder: Pa
     shutil.copytree(object_folder, folder)
     (folder / "object.json").write_text(json.dumps(value))
     loads_or_says_why(lambda: load_object(folder), folder)
+
+
+SCENE_KEYS = ["format", "version", "id", "color", "depth", "depth_scale_m", "intrinsics", "labels", "gravity"]
+
+
+@FUZZ
+@given(st.sampled_from(SCENE_KEYS), JSON_VALUES, st.booleans())
+def test_scene_json_with_a_key_twice_is_refused(scratch: Path, key: str, value: object, first: bool) -> None:
+    """However the second value looks, a key given twice is an error, not a silent last-one-wins."""
+    folder = fresh(scratch, "scene_duplicate")
+    shutil.copytree(DEMO, folder)
+    spec = folder / "scene.json"
+    text = spec.read_text().strip()
+    extra = f"{json.dumps(key)}: {json.dumps(value)}"
+    spec.write_text("{" + extra + ", " + text[1:] if first else text[:-1] + ", " + extra + "}")
+    with pytest.raises(InputError, match=f"has the key {key!r} twice") as error:
+        load_scene_folder(folder)
+    assert error.value.where == str(spec)
+
+
+@FUZZ
+@given(st.integers(1, 3000), st.sampled_from(["[", '{"k": ']))
+def test_scene_json_nesting_is_bounded(scratch: Path, depth: int, opener: str) -> None:
+    """Metadata nested ``depth`` levels: loaded within MAX_NESTING, one InputError beyond (never a
+    RecursionError, whatever the depth)."""
+    folder = fresh(scratch, "scene_nesting")
+    shutil.copytree(DEMO, folder)
+    spec = folder / "scene.json"
+    closer = "]" if opener == "[" else "}"
+    text = json.dumps({**json.loads(spec.read_text()), "metadata": {"m": "@"}})
+    spec.write_text(text.replace('"@"', opener * depth + "0" + closer * depth))
+    if 2 + depth > MAX_NESTING:  # the description and its metadata hold the nested values
+        with pytest.raises(InputError, match="nested more than") as error:
+            load_scene_folder(folder)
+        assert error.value.where == str(spec)
+    else:
+        assert nesting(load_scene_folder(folder).metadata) == 1 + depth
+
+
+@FUZZ
+@given(st.integers(-64, 64))
+def test_json_files_are_read_only_up_to_their_size_limit(scratch: Path, monkeypatch, margin: int) -> None:
+    """A description padded to ``margin`` bytes around the limit loads exactly when it fits."""
+    limit = 4096
+    monkeypatch.setattr(scene3d.io.files, "MAX_JSON_BYTES", limit)
+    folder = fresh(scratch, "scene_size")
+    shutil.copytree(DEMO, folder)
+    spec = folder / "scene.json"
+    text = spec.read_text().strip()
+    spec.write_text(text + " " * (limit + margin - len(text.encode())))
+    if margin > 0:
+        with pytest.raises(InputError, match=f"more than the {limit} accepted"):
+            load_scene_folder(folder)
+    else:
+        assert load_scene_folder(folder).scene_id == "demo_kitchen_0001"
+
+
+YAML_KEYS = st.sampled_from(["scenes", "images", "seed"])
+
+
+@FUZZ
+@given(st.lists(YAML_KEYS, min_size=1, max_size=6), st.integers(0, 60), st.booleans())
+def test_yaml_duplicates_nesting_and_aliases(scratch: Path, keys: list[str], depth: int, alias: bool) -> None:
+    """A YAML file's duplicate key, nesting beyond MAX_NESTING or alias each get one InputError."""
+    value = "[" * depth + "1" + "]" * depth
+    lines = [f"{key}: {'&a ' if alias and i == 0 else ''}{value}" for i, key in enumerate(keys)]
+    if alias:
+        lines.append("more: *a")
+    path = scratch / "job.yaml"
+    path.write_text("\n".join(lines) + "\n")
+    if 1 + depth > MAX_NESTING:  # found first: while the file is read, before it is built
+        expected = "nested more than"
+    elif alias:
+        expected = "aliases"
+    elif len(set(keys)) < len(keys):
+        expected = "duplicate key"
+    else:
+        assert set(read_settings(path, {"scenes", "images", "seed"}, "job settings")) == set(keys)
+        return
+    with pytest.raises(InputError, match=expected) as error:
+        read_settings(path, {"scenes", "images", "seed", "more"}, "job settings")
+    assert error.value.where == str(path) and "\n" not in error.value.reason

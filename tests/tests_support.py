@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import signal
 import threading
@@ -31,23 +32,36 @@ def upright_at(base_m: tuple[float, float, float]) -> np.ndarray:
 
 
 class _RangeHandler(BaseHTTPRequestHandler):
-    """Serves the server's ``payload`` at /file, honouring ``Range: bytes=N-``.
+    """Serves the server's ``payload`` at /file, honouring ``Range: bytes=N-``, and redirects
+    /loop to itself.
 
     When the server's ``cut_after`` is set, the next response stops after that many
-    bytes and the connection is closed (a dropped download), once.
+    bytes and the connection is closed (a dropped download), once. When its
+    ``ignore_range`` is set, a Range request gets a 206 with the whole payload, from byte 0
+    (a server that gets resuming wrong).
     """
 
     def log_message(self, *args) -> None:
         pass
 
     def do_GET(self) -> None:
+        if self.path == "/loop":
+            self.send_response(302)
+            self.send_header("Location", "/loop")
+            self.send_header("Content-Length", "0")
+            self.end_headers()
+            return
         if self.path != "/file":
             self.send_error(404)
             return
         payload = self.server.payload
         start = 0
         if "Range" in self.headers:
-            start = int(self.headers["Range"].removeprefix("bytes=").rstrip("-"))
+            start = (
+                0
+                if self.server.ignore_range
+                else int(self.headers["Range"].removeprefix("bytes=").rstrip("-"))
+            )
             self.send_response(206)
             self.send_header("Content-Range", f"bytes {start}-{len(payload) - 1}/{len(payload)}")
         else:
@@ -67,7 +81,7 @@ class _RangeHandler(BaseHTTPRequestHandler):
 def serve_bytes(payload: bytes) -> Iterator[ThreadingHTTPServer]:
     """A loopback HTTP server for ``payload``; its ``url`` attribute is the base address."""
     httpd = ThreadingHTTPServer(("127.0.0.1", 0), _RangeHandler)
-    httpd.payload, httpd.requests, httpd.cut_after = payload, [], None
+    httpd.payload, httpd.requests, httpd.cut_after, httpd.ignore_range = payload, [], None, False
     httpd.url = f"http://127.0.0.1:{httpd.server_address[1]}"
     thread = threading.Thread(target=httpd.serve_forever, daemon=True)
     thread.start()
@@ -148,6 +162,64 @@ def processes(match: Callable[[int, str], bool]) -> list[int]:
         if match(parent, cmdline):
             found.append(int(entry.name))
     return found
+
+
+def process_group(pgid: int) -> list[int]:
+    """Pids of the processes in the process group ``pgid`` (zombies left out)."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+        except (OSError, IndexError):
+            continue
+        if int(fields[2]) == pgid and fields[0] != "Z":
+            found.append(int(entry.name))
+    return found
+
+
+def wait_until(condition: Callable[[], bool], timeout_s: float) -> bool:
+    """Poll ``condition`` until it holds or ``timeout_s`` passes; whether it held."""
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.02)
+    return True
+
+
+class FullDisk:
+    """Stands in for the ``os`` module of scene3d.io.files: once ``budget`` bytes are
+    written, a write stores what fits and fails with ENOSPC, like a full file system."""
+
+    def __init__(self, budget: int) -> None:
+        self.budget = budget
+
+    def __getattr__(self, name: str):
+        return getattr(os, name)
+
+    def fdopen(self, fd: int, mode: str):
+        return _BudgetedFile(os.fdopen(fd, mode), self)
+
+
+class _BudgetedFile:
+    def __init__(self, handle, disk: FullDisk) -> None:
+        self.handle, self.disk = handle, disk
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.handle.close()
+
+    def write(self, data: bytes) -> int:
+        fits = max(0, min(len(data), self.disk.budget))
+        self.handle.write(data[:fits])
+        self.disk.budget -= fits
+        if fits < len(data):
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        return fits
 
 
 def records_written(out: Path) -> int:

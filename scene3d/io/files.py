@@ -188,15 +188,16 @@ class _StrictYamlLoader(yaml.SafeLoader):
             raise yaml.composer.ComposerError(
                 None, None, "aliases (*name) are not accepted", event.start_mark
             )
-        if self.depth >= MAX_NESTING:
+        nested = isinstance(event, yaml.CollectionStartEvent)
+        if nested and self.depth >= MAX_NESTING:
             raise yaml.composer.ComposerError(
                 None, None, f"nested more than {MAX_NESTING} levels", event.start_mark
             )
-        self.depth += 1
+        self.depth += nested
         try:
             return super().compose_node(parent, index)
         finally:
-            self.depth -= 1
+            self.depth -= nested
 
     def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict:
         mapping = super().construct_mapping(node, deep)
@@ -312,17 +313,12 @@ def folder_is_empty(out: Path) -> bool:
 
 def check_output_dir(out: Path, overwrite: bool) -> None:
     """InputError unless ``out`` can be created (or, with ``overwrite``, replaced): not the
-    root folder, not a file, empty unless ``overwrite``, and not holding the current folder
-    when it would be replaced."""
+    root folder, not a file, and empty unless ``overwrite``."""
     resolved = Path(out).resolve()
     if resolved == Path(resolved.anchor):
         raise InputError(out, "is the root folder; name a folder for the output")
-    if folder_is_empty(out):
-        return
-    if not overwrite:
+    if not folder_is_empty(out) and not overwrite:
         raise InputError(out, "already exists and is not empty (pass --overwrite to replace it)")
-    if Path.cwd().resolve().is_relative_to(resolved):
-        raise InputError(out, "holds the current folder, which --overwrite would replace; run from elsewhere")
 
 
 def check_apart(out: Path, inputs: Iterable[Path]) -> None:
@@ -358,9 +354,14 @@ def _swap_in(staging: Path, final: Path) -> None:
 def staged_dir(out: Path, overwrite: bool) -> Iterator[Path]:
     """Yield a fresh staging folder beside ``out`` that becomes ``out`` only if the block
     succeeds; on any exit the staging folder is removed. An existing ``out`` is replaced
-    only then (with ``overwrite``), so a failure leaves it as it was."""
+    only then (with ``overwrite``), so a failure leaves it as it was. A JobError from the
+    block names its file by its place in ``out``."""
     check_output_dir(out, overwrite)
     final = Path(out).resolve()
+    if final.exists() and Path.cwd().resolve().is_relative_to(final):
+        raise InputError(
+            out, "is or holds the current folder, which the new output would replace; run from elsewhere"
+        )
     make_folder(final.parent)
     staging = final.with_name(f".{final.name}.partial-{os.getpid()}")
     shutil.rmtree(staging, ignore_errors=True)
@@ -371,5 +372,7 @@ def staged_dir(out: Path, overwrite: bool) -> Iterator[Path]:
     try:
         yield staging
         _swap_in(staging, final)
+    except JobError as error:  # name the file by where it was going, not by the staging folder
+        raise JobError(error.where.replace(str(staging), str(final)), error.reason) from None
     finally:
         shutil.rmtree(staging, ignore_errors=True)

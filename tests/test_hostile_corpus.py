@@ -1,0 +1,663 @@
+"""The hostile corpus: input a hostile or an unlucky user gives, one section per class of
+issue 14, each case checked for what the README promises (one line naming the file and the
+problem, nothing written where it does not belong, no input lost, nothing hanging)."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import struct
+import subprocess
+import sys
+import warnings
+import zlib
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import trimesh
+import yaml
+from PIL import Image
+
+import scene3d.io.files
+from scene3d.cli import main
+from scene3d.errors import InputError
+from scene3d.io.catalog import assets_dir
+from scene3d.io.fetch import download
+
+from tests_support import FullDisk, assert_same_tree, run_cli, serve_bytes, tree_bytes, wait_until
+
+SHELF = assets_dir() / "scenes" / "demo_shelf_0001"
+OFFICE = assets_dir() / "scenes" / "demo_office_0001"
+JOB = ["--objects", "soda_can", "--n", "2", "--per-image", "1", "--seed", "3", "--no-previews"]
+"""A small job on whatever --scenes names: two images of one can each."""
+
+
+def one_line_error(err: str, *fragments: str) -> None:
+    """``err`` is one scene3d line holding every fragment."""
+    assert err.count("\n") == 1 and err.startswith("scene3d"), err
+    for fragment in fragments:
+        assert fragment in err, err
+
+
+def listing(root: Path) -> dict[str, bytes]:
+    """Every file under ``root``, hidden ones included, by relative path."""
+    return tree_bytes(root)
+
+
+def scene_copy(tmp: Path, source: Path = SHELF, name: str = "scene") -> Path:
+    folder = tmp / name
+    shutil.copytree(source, folder)
+    return folder
+
+
+def edit_spec(folder: Path, **changes: object) -> Path:
+    spec = json.loads((folder / "scene.json").read_text())
+    spec.update(changes)
+    (folder / "scene.json").write_text(json.dumps(spec))
+    return folder
+
+
+def data_args(tmp: Path) -> list[str]:
+    return ["--data-dir", str(tmp / "data")]
+
+
+# -- writes outside their folder ------------------------------------------------------------
+
+
+def test_import_folder_writes_a_member_under_the_new_scene_however_its_path_is_spelled(
+    capsys, tmp_path: Path
+) -> None:
+    """``x/../../victim/color.png`` with ``x`` a link two levels deep stays inside the source
+    once resolved; joined unresolved to the staging folder it named another scene's colour."""
+    assert run_cli(capsys, *data_args(tmp_path), "import", "folder", str(SHELF), "--id", "victim")[0] == 0
+    victim = listing(tmp_path / "data" / "scenes" / "victim")
+    source = scene_copy(tmp_path, OFFICE, "attacker")
+    (source / "a" / "b").mkdir(parents=True)
+    (source / "x").symlink_to(source / "a" / "b")
+    (source / "victim").mkdir()
+    shutil.copy(source / "color.png", source / "victim" / "color.png")
+    edit_spec(source, color="x/../../victim/color.png")
+    code, _, err = run_cli(capsys, *data_args(tmp_path), "import", "folder", str(source), "--id", "attacker")
+    assert code == 0, err
+    assert listing(tmp_path / "data" / "scenes" / "victim") == victim
+    imported = tmp_path / "data" / "scenes" / "attacker"
+    assert json.loads((imported / "scene.json").read_text())["color"] == "victim/color.png"
+    assert (imported / "victim" / "color.png").read_bytes() == (OFFICE / "color.png").read_bytes()
+    assert sorted(p.name for p in (tmp_path / "data" / "scenes").iterdir()) == ["attacker", "victim"]
+
+
+def test_resume_never_writes_through_a_symbolic_link_out_of_the_output(capsys, tmp_path: Path) -> None:
+    out, outside = tmp_path / "out", tmp_path / "outside"
+    args = ["generate", "--scenes", "demo_shelf_0001", *JOB, "--out", str(out)]
+    assert run_cli(capsys, *args)[0] == 0
+    outside.mkdir()
+    (outside / "000000.png").write_bytes(b"not to be touched")
+    shutil.rmtree(out / "images")
+    (out / "images").symlink_to(outside)
+    (out / "records" / "000000.json").unlink()
+    code, _, err = run_cli(capsys, *args, "--resume")
+    assert code == 2
+    one_line_error(err, f"{out / 'images'}: is a symbolic link")
+    assert listing(outside) == {"000000.png": b"not to be touched"}
+
+
+# -- data loss by --overwrite ---------------------------------------------------------------
+
+
+def test_an_overwrite_that_fails_keeps_the_old_output(capsys, tmp_path: Path, monkeypatch) -> None:
+    out = tmp_path / "out"
+    args = ["generate", "--scenes", "demo_shelf_0001", *JOB, "--out", str(out)]
+    assert run_cli(capsys, *args)[0] == 0
+    before = listing(out)
+    monkeypatch.setattr(scene3d.io.files, "os", FullDisk(0))
+    code, _, err = run_cli(capsys, *args, "--seed", "4", "--overwrite")
+    monkeypatch.undo()
+    assert code == 1
+    one_line_error(err, "No space left on device", f"{out} is as it was")
+    assert listing(out) == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+
+
+@pytest.mark.parametrize("command", ["place", "generate"])
+def test_an_output_holding_or_inside_an_input_is_refused(capsys, tmp_path: Path, command: str) -> None:
+    scene = scene_copy(tmp_path)
+    before = listing(scene)
+    flags = ["--scene", str(scene), "--no-compare"] if command == "place" else ["--scenes", str(scene)]
+    for out in (scene, tmp_path, scene / "out"):
+        code, _, err = run_cli(capsys, command, *flags, "--out", str(out), "--overwrite")
+        assert code == 2
+        one_line_error(err, str(out), "the input", str(scene))
+        assert listing(scene) == before
+
+
+def test_an_overwrite_never_deletes_the_job_file_it_reads(capsys, tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "job.yaml").write_text("scenes: [demo_shelf_0001]\nimages: 1\nobjects_per_image: 1\n")
+    code, _, err = run_cli(
+        capsys, "generate", "--config", str(out / "job.yaml"), "--out", str(out), "--overwrite"
+    )
+    assert code == 2
+    one_line_error(err, "holds the input", "job.yaml")
+    assert (out / "job.yaml").is_file()
+
+
+# -- a hang, and meshes that are no objects ---------------------------------------------------
+
+
+def write_obj(path: Path, vertices: list, faces: list) -> Path:
+    lines = [f"v {x} {y} {z}" for x, y, z in vertices] + [f"f {a} {b} {c}" for a, b, c in faces]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+@pytest.mark.parametrize(
+    ("vertices", "faces", "problem"),
+    [
+        ([(0, 0, 0), (0.1, 0, 0), (0.1, 0.1, 0), (0, 0.1, 0)], [(1, 2, 3), (1, 3, 4)], "flat or degenerate"),
+        (
+            [(0, 0, 0), (0.1, 0, 0.1), (0.1, 0.1, 0.1), (0, 0.1, 0)],
+            [(1, 2, 3), (1, 3, 4)],
+            "flat or degenerate",
+        ),
+        ([(0, 0, 0), (0.05, 0, 0), (0.1, 0, 0)], [(1, 2, 3)], "no area"),
+    ],
+    ids=["flat", "flat-and-tilted", "collinear"],
+)
+def test_a_mesh_without_volume_is_refused_at_import(
+    capsys, tmp_path: Path, vertices: list, faces: list, problem: str
+) -> None:
+    path = write_obj(tmp_path / "sheet.obj", vertices, faces)
+    code, out, err = run_cli(
+        capsys, *data_args(tmp_path), "objects", "import", "mesh", str(path), "--unit", "m", "--category", "x"
+    )
+    assert code == 2 and out == ""
+    one_line_error(err, "sheet.obj", problem)
+    assert not (tmp_path / "data").exists()
+
+
+def test_resting_poses_of_a_mesh_with_no_centre_of_mass_are_found_in_bounded_time(tmp_path: Path) -> None:
+    """A tent of two triangles, each also facing the other way: zero volume, so trimesh's centre
+    of mass is NaN and its stable-pose search looped for ever; its hull is a solid tetrahedron."""
+    program = (
+        "import numpy as np, trimesh\n"
+        "from scene3d.objects import ObjectAsset\n"
+        "v = np.array([[-0.05, 0, 0], [0.05, 0, 0], [0, -0.04, 0.08], [0, 0.04, 0.001]])\n"
+        "f = np.array([[0, 1, 2], [0, 2, 1], [1, 0, 3], [0, 1, 3]])\n"
+        "asset = ObjectAsset.from_mesh('tent', 'tent', trimesh.Trimesh(v, f, process=False))\n"
+        "print(len(asset.resting_poses), asset.resting_note)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", program], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    count, note = done.stdout.split(maxsplit=1)
+    assert int(count) >= 2 and note.strip() == "None"
+
+
+# -- resume that lies or cannot start ---------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory) -> Path:
+    """A finished two-image job (BOP too, so records name the BOP files)."""
+    out = tmp_path_factory.mktemp("hostile") / "finished"
+    assert (
+        main(["generate", "--scenes", "demo_shelf_0001", *JOB, "--formats", "coco,bop", "--out", str(out)])
+        == 0
+    )
+    return out
+
+
+def resume_args(out: Path) -> list[str]:
+    return [
+        "generate",
+        "--scenes",
+        "demo_shelf_0001",
+        *JOB,
+        "--formats",
+        "coco,bop",
+        "--out",
+        str(out),
+        "--resume",
+    ]
+
+
+@pytest.mark.parametrize(
+    "damage",
+    ["delete-image", "truncate-image", "truncate-record", "delete-bop-mask"],
+)
+def test_resume_redoes_what_is_missing_or_damaged(
+    capsys, tmp_path: Path, finished: Path, damage: str
+) -> None:
+    out = tmp_path / "out"
+    shutil.copytree(finished, out)
+    if damage == "delete-image":
+        (out / "images" / "000001.png").unlink()
+    elif damage == "truncate-image":
+        (out / "images" / "000000.png").write_bytes((out / "images" / "000000.png").read_bytes()[:100])
+    elif damage == "truncate-record":
+        (out / "records" / "000001.json").write_bytes((out / "records" / "000001.json").read_bytes()[:50])
+    else:
+        next((out / "bop" / "train" / "000000" / "mask_visib").iterdir()).unlink()
+    code, _, err = run_cli(capsys, *resume_args(out))
+    assert code == 0, err
+    assert_same_tree(finished, out)
+
+
+def test_a_damaged_job_file_is_one_line(capsys, tmp_path: Path, finished: Path) -> None:
+    out = tmp_path / "out"
+    shutil.copytree(finished, out)
+    (out / "job.json").write_bytes((out / "job.json").read_bytes()[:40])
+    code, _, err = run_cli(capsys, *resume_args(out))
+    assert code == 2
+    one_line_error(err, "job.json: not valid JSON", "start again with --overwrite")
+
+
+def test_resume_refuses_a_scene_changed_since_the_job_started(capsys, tmp_path: Path) -> None:
+    data, out = data_args(tmp_path), tmp_path / "out"
+    assert run_cli(capsys, *data, "import", "folder", str(SHELF), "--id", "room")[0] == 0
+    args = [*data, "generate", "--scenes", "room", *JOB, "--out", str(out)]
+    assert run_cli(capsys, *args)[0] == 0
+    (out / "manifest.json").unlink()  # as if the job had been killed before its end
+    (out / "records" / "000001.json").unlink()
+    assert run_cli(capsys, *data, "import", "folder", str(OFFICE), "--id", "room", "--overwrite")[0] == 0
+    before = listing(out)
+    code, _, err = run_cli(capsys, *args, "--resume")
+    assert code == 2
+    one_line_error(err, "scene room: is not what the job started with")
+    assert listing(out) == before
+
+
+# -- signals ----------------------------------------------------------------------------------
+
+
+def test_sigterm_during_place_leaves_no_staging_folder(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    command = [sys.executable, "-m", "scene3d", "place", "--scene", "demo_shelf_0001", "--images", "40"]
+    process = subprocess.Popen(
+        [*command, "--no-compare", "--out", str(out)],
+        start_new_session=True,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    staged = lambda: any((s / "records").is_dir() for s in tmp_path.glob(".out.partial-*"))  # noqa: E731
+    assert wait_until(staged, 180), "place must have started writing"
+    os.kill(process.pid, signal.SIGTERM)
+    _, err = process.communicate(timeout=60)
+    assert process.returncode == 143
+    assert err.splitlines() == ["scene3d: interrupted by SIGTERM"]
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_place_on_a_full_disk_does_not_offer_a_resume_it_lacks(capsys, tmp_path: Path, monkeypatch) -> None:
+    monkeypatch.setattr(scene3d.io.files, "os", FullDisk(20_000))
+    code, _, err = run_cli(
+        capsys, "place", "--scene", "demo_shelf_0001", "--no-compare", "--out", str(tmp_path / "o")
+    )
+    monkeypatch.undo()
+    assert code == 1
+    one_line_error(err, "No space left on device")
+    assert "resume" not in err
+    assert list(tmp_path.iterdir()) == []
+
+
+# -- tracebacks where one line is promised ----------------------------------------------------
+
+
+def png_declaring(width: int, height: int, real: bool = False) -> bytes:
+    """A PNG whose header declares ``width`` x ``height`` grey pixels: a real, black image
+    (small once compressed), or just the header and a few bytes of pixels."""
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    header = struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0)
+    pixels = zlib.compress(bytes((width + 1) * height if real else 4096))
+    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header) + chunk(b"IDAT", pixels) + chunk(b"IEND", b"")
+
+
+def place(tmp: Path, scene: Path | str, *extra: str, out: str | None = None) -> list[str]:
+    """``place`` of ``scene`` into ``tmp/out`` (or ``out``), without the comparison."""
+    return [
+        "place",
+        "--scene",
+        str(scene),
+        "--no-compare",
+        "--out",
+        str(tmp / "out") if out is None else out,
+        *extra,
+    ]
+
+
+def nested_scene(tmp: Path) -> tuple[list[str], str, str]:
+    scene = scene_copy(tmp)
+    spec = (scene / "scene.json").read_text()
+    (scene / "scene.json").write_text(spec[:-2] + ', "metadata": {"a": ' + "[" * 50000 + "]" * 50000 + "}}")
+    return place(tmp, scene), "scene.json", "nested more than"
+
+
+def huge_header(tmp: Path) -> tuple[list[str], str, str]:
+    scene = scene_copy(tmp)
+    (scene / "color.png").write_bytes(png_declaring(100000, 100000))
+    return place(tmp, scene), "color.png", "pixels"
+
+
+def write(path: Path, text: str) -> Path:
+    path.write_text(text)
+    return path
+
+
+def wrong_kind(tmp: Path, what: str) -> tuple[list[str], str, str]:
+    """A path argument naming a file where a folder belongs, or the other way round."""
+    file = write(tmp / "file", "x")
+    if what == "data-dir":
+        return ["--data-dir", str(file), "import", "folder", str(SHELF), "--id", "a"], "file", "not a folder"
+    if what == "fetch-to":
+        args = ["fetch", "nyu-labeled", "--to", str(file), "--url", "http://127.0.0.1:9/x"]
+        return [*data_args(tmp), *args], "file", "not a folder"
+    if what == "out":
+        return place(tmp, "demo_shelf_0001", out=str(file / "out")), "file", "not a folder"
+    (tmp / "folder").mkdir()
+    return ["generate", "--config", str(tmp / "folder"), "--out", str(tmp / "o")], "folder", "is a folder"
+
+
+def seed_in_yaml(tmp: Path) -> tuple[list[str], str, str]:
+    config = write(tmp / "job.yaml", "scenes: [demo_shelf_0001]\nseed: -1\n")
+    return (
+        ["generate", "--config", str(config), "--out", str(tmp / "out")],
+        "job.yaml",
+        "seed: must be 0 or more",
+    )
+
+
+def out_here(tmp: Path) -> tuple[list[str], str, str]:
+    """``--out .`` run in an empty folder (the test runs in ``tmp``)."""
+    (tmp / "here").mkdir()
+    os.chdir(tmp / "here")
+    return ["place", "--scene", "demo_shelf_0001", "--no-compare", "--out", "."], ".", "the current folder"
+
+
+def overflowing_gravity(tmp: Path) -> tuple[list[str], str, str]:
+    """The scene's own gravity times 1e300: finite numbers, whose norm overflows."""
+    scene = scene_copy(tmp)
+    gravity = json.loads((scene / "scene.json").read_text())["gravity"]
+    return place(tmp, edit_spec(scene, gravity=[g * 1e300 for g in gravity])), "", ""
+
+
+TRACEBACKS = {
+    "negative-seed": lambda tmp: (place(tmp, "demo_shelf_0001", "--seed", "-1"), "--seed", "0 or more"),
+    "negative-seed-in-yaml": seed_in_yaml,
+    "out-is-the-current-folder": out_here,
+    "out-is-empty-text": lambda tmp: (
+        place(tmp, "demo_shelf_0001", out=""),
+        "--out",
+        "must not be empty",
+    ),
+    "out-inside-a-file": lambda tmp: wrong_kind(tmp, "out"),
+    "data-dir-is-a-file": lambda tmp: wrong_kind(tmp, "data-dir"),
+    "config-is-a-folder": lambda tmp: wrong_kind(tmp, "config"),
+    "fetch-to-a-file": lambda tmp: wrong_kind(tmp, "fetch-to"),
+    "deeply-nested-json": nested_scene,
+    "png-header-declaring-100000x100000": huge_header,
+    "depth-scale-that-overflows": lambda tmp: (
+        place(tmp, edit_spec(scene_copy(tmp), depth_scale_m=1e40)),
+        "scene.json",
+        "depth_scale_m",
+    ),
+}
+
+
+@pytest.mark.parametrize("name", sorted(TRACEBACKS))
+def test_no_traceback_and_no_warning_where_one_line_is_promised(
+    capsys, tmp_path: Path, monkeypatch, name: str
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    args, names, problem = TRACEBACKS[name](tmp_path)
+    before = listing(tmp_path)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("ignore")
+        warnings.simplefilter("always", RuntimeWarning)  # numpy's overflow warnings
+        code, out, err = run_cli(capsys, *args)
+    assert [str(w.message) for w in caught] == []
+    assert code == 2 and out == "", err
+    one_line_error(err, names, problem)
+    assert listing(tmp_path) == before, "bad input must leave nothing behind"
+
+
+def test_a_gravity_whose_norm_overflows_is_scaled_first(capsys, tmp_path: Path) -> None:
+    args, _, _ = overflowing_gravity(tmp_path)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("ignore")
+        warnings.simplefilter("always", RuntimeWarning)
+        code, _, err = run_cli(capsys, *args)
+    assert [str(w.message) for w in caught] == []
+    assert code == 0, err
+
+
+def unwritable_folder(tmp: Path) -> Path:
+    """A folder nothing can be created in: a read-only one, or, for root (who may write
+    anywhere else), /sys."""
+    if os.geteuid() != 0:
+        (tmp / "ro").mkdir()
+        (tmp / "ro").chmod(0o555)
+        return tmp / "ro"
+    probe = Path("/sys") / f"scene3d_probe_{os.getpid()}"
+    try:
+        probe.mkdir()
+    except OSError:
+        return Path("/sys")
+    probe.rmdir()
+    pytest.skip("no folder here refuses root's writes")
+
+
+def test_an_unwritable_output_is_one_line(capsys, tmp_path: Path) -> None:
+    target = unwritable_folder(tmp_path) / f"scene3d_out_{os.getpid()}"
+    for command in (
+        ["place", "--scene", "demo_shelf_0001", "--no-compare"],
+        ["generate", "--scenes", "demo_shelf_0001"],
+    ):
+        code, _, err = run_cli(capsys, *command, "--out", str(target))
+        assert code == 1
+        one_line_error(err, "cannot create")
+        assert not target.exists()
+
+
+def test_a_member_given_as_an_absolute_path_inside_the_folder_imports(capsys, tmp_path: Path) -> None:
+    source = scene_copy(tmp_path)
+    edit_spec(source, color=str((source / "color.png").resolve()))
+    code, _, err = run_cli(capsys, *data_args(tmp_path), "import", "folder", str(source), "--id", "abs")
+    assert code == 0, err
+    imported = tmp_path / "data" / "scenes" / "abs"
+    assert json.loads((imported / "scene.json").read_text())["color"] == "color.png"
+    assert (imported / "color.png").read_bytes() == (SHELF / "color.png").read_bytes()
+
+
+# -- silent acceptance of wrong input ---------------------------------------------------------
+
+
+def duplicate_depth_key(tmp: Path) -> tuple[list[str], str, str]:
+    scene = scene_copy(tmp)
+    text = (scene / "scene.json").read_text()
+    (scene / "scene.json").write_text(
+        text.replace('"depth": "depth.png"', '"depth": "depth.png", "depth": "labels.png"')
+    )
+    return place(tmp, scene), "scene.json", "has the key 'depth' twice"
+
+
+def textured_box(path: Path, texture: bytes | None = None) -> Path:
+    """A textured 10 cm box as OBJ (texture file replaced by ``texture``) or GLB (texture
+    bytes spliced over the embedded PNG)."""
+    box = trimesh.creation.box((0.1, 0.1, 0.1))
+    uv = np.random.default_rng(0).random((len(box.vertices), 2))
+    box.visual = trimesh.visual.TextureVisuals(
+        uv=uv, image=Image.fromarray(np.full((16, 16, 3), 200, np.uint8))
+    )
+    if path.suffix == ".glb":
+        data = box.export(file_type="glb")
+        start = data.index(b"\x89PNG")
+        path.write_bytes(data[: start + 8] + bytes(40) + data[start + 48 :])
+        return path
+    text, files = trimesh.exchange.obj.export_obj(box, include_texture=True, return_texture=True)
+    path.write_text(text)
+    for name, content in files.items():
+        (path.parent / name).write_bytes(texture if name.endswith(".png") and texture else content)
+    return path
+
+
+def bomb_png() -> bytes:
+    """A black 20000 x 20000 PNG: 400 million pixels in a few hundred kB."""
+    return png_declaring(20000, 20000, real=True)
+
+
+def mesh_import(tmp: Path, path: Path, *extra: str) -> list[str]:
+    return [
+        *data_args(tmp),
+        "objects",
+        "import",
+        "mesh",
+        str(path),
+        "--unit",
+        "m",
+        "--category",
+        "box",
+        *extra,
+    ]
+
+
+def crop_import(tmp: Path, height: str, category: str = "box") -> list[str]:
+    image = np.full((60, 40, 3), 180, np.uint8)
+    mask = np.full((60, 40), 255, np.uint8)
+    mask[10:50, 10:30] = 0
+    cv2.imwrite(str(tmp / "crop.png"), image)
+    cv2.imwrite(str(tmp / "mask.png"), mask)
+    return [
+        *data_args(tmp), "objects", "import", "crop", str(tmp / "crop.png"), "--mask", str(tmp / "mask.png"),
+        "--height-m", height, "--category", category, "--no-refine",
+    ]  # fmt: skip
+
+
+def same_id_twice(tmp: Path) -> tuple[list[str], str, str]:
+    first = edit_spec(scene_copy(tmp, SHELF, "first"), id="same")
+    second = edit_spec(scene_copy(tmp, SHELF, "second"), id="same")
+    args = [
+        "generate",
+        "--scenes",
+        f"{first},{second}",
+        *JOB,
+        "--formats",
+        "coco,bop",
+        "--out",
+        str(tmp / "o"),
+    ]
+    return args, str(second), "distinct ids"
+
+
+SILENT = {
+    "duplicate-json-key": duplicate_depth_key,
+    "duplicate-yaml-key": lambda tmp: (
+        ((tmp / "job.yaml").write_text("scenes: [demo_shelf_0001]\nseed: 1\nseed: 2\n") and None)
+        or ["generate", "--config", str(tmp / "job.yaml"), "--out", str(tmp / "out")],
+        "job.yaml",
+        "duplicate key 'seed'",
+    ),
+    "sprite-a-billion-metres-tall": lambda tmp: (crop_import(tmp, "1e9"), "crop.png", "height must be"),
+    "sprite-infinitely-tall": lambda tmp: (crop_import(tmp, "inf"), "crop.png", "height must be"),
+    "sprite-nan-tall": lambda tmp: (crop_import(tmp, "nan"), "crop.png", "height must be"),
+    "category-with-a-newline": lambda tmp: (
+        crop_import(tmp, "0.2", "can\nnames: {0: x}"),
+        "crop.png",
+        "category",
+    ),
+    "category-with-spaces-around": lambda tmp: (crop_import(tmp, "0.2", " can"), "crop.png", "category"),
+    "glb-with-a-corrupt-texture": lambda tmp: (
+        mesh_import(tmp, textured_box(tmp / "box.glb")),
+        "box.glb",
+        "texture or material cannot be read",
+    ),
+    "obj-with-a-decompression-bomb-texture": lambda tmp: (
+        mesh_import(tmp, textured_box(tmp / "box.obj", bomb_png())),
+        "box.obj",
+        "texture or material cannot be read",
+    ),
+    "two-scenes-with-one-id": same_id_twice,
+    "id-with-a-trailing-newline": lambda tmp: (
+        [*data_args(tmp), "import", "folder", str(SHELF), "--id", "room\n"],
+        "room",
+        "not a valid scene id",
+    ),
+    "scene-id-that-forges-a-line": lambda tmp: (
+        place(tmp, edit_spec(scene_copy(tmp), id="x\nscene3d: wrote 1000 composite(s)")),
+        "scene.json",
+        "'id' must be",
+    ),
+}
+
+
+@pytest.mark.parametrize("name", sorted(SILENT))
+def test_wrong_input_is_refused_in_one_line(capsys, tmp_path: Path, name: str) -> None:
+    args, names, problem = SILENT[name](tmp_path)
+    before = listing(tmp_path)
+    code, out, err = run_cli(capsys, *args)
+    assert code == 2 and out == "", err
+    one_line_error(err, names, problem)
+    assert listing(tmp_path) == before
+
+
+@pytest.mark.parametrize("category", ["no", "yes", "null", "1", "[x]", "a: b"])
+def test_any_category_reads_back_from_data_yaml_as_itself(capsys, tmp_path: Path, category: str) -> None:
+    assert run_cli(capsys, *crop_import(tmp_path, "0.2", category))[0] == 0
+    out = tmp_path / "out"
+    job = ["generate", "--scenes", "demo_shelf_0001", "--objects", "crop", "--n", "1", "--per-image", "1"]
+    code, _, err = run_cli(capsys, *data_args(tmp_path), *job, "--formats", "yolo", "--out", str(out))
+    assert code == 0, err
+    assert yaml.safe_load((out / "data.yaml").read_text())["names"] == {0: category}
+
+
+# -- resource abuse ---------------------------------------------------------------------------
+
+
+def test_a_yaml_alias_bomb_is_refused_in_a_short_line(capsys, tmp_path: Path) -> None:
+    levels = ['a0: &a0 ["xxxxxxxx", "xxxxxxxx", "xxxxxxxx", "xxxxxxxx", "xxxxxxxx", "xxxxxxxx"]']
+    levels += [f"a{i}: &a{i} [{', '.join([f'*a{i - 1}'] * 6)}]" for i in range(1, 6)]
+    (tmp_path / "job.yaml").write_text("\n".join(levels) + "\nscenes: *a5\n")
+    code, _, err = run_cli(
+        capsys, "generate", "--config", str(tmp_path / "job.yaml"), "--out", str(tmp_path / "o")
+    )
+    assert code == 2
+    one_line_error(err, "job.yaml", "aliases")
+    assert len(err) < 300
+
+
+def test_an_image_over_the_pixel_budget_is_refused_from_its_header(capsys, tmp_path: Path) -> None:
+    scene = scene_copy(tmp_path)
+    (scene / "color.png").write_bytes(png_declaring(9000, 9000, real=True))  # 81 million pixels
+    code, _, err = run_cli(capsys, *place(tmp_path, scene))
+    assert code == 2
+    one_line_error(err, "color.png: image is 9000x9000, over the")
+
+
+def test_a_resume_reply_from_the_wrong_byte_never_grows_the_partial_file(tmp_path: Path) -> None:
+    payload = bytes(range(256)) * 400
+    target, partial = tmp_path / "data.bin", tmp_path / "data.bin.part"
+    with serve_bytes(payload) as server:
+        server.cut_after = 30_000
+        with pytest.raises(InputError, match="resume"):
+            download(f"{server.url}/file", target, progress=False)
+        server.ignore_range = True  # a 206 from byte 0, whatever the Range asked
+        with pytest.raises(InputError, match="does not continue at byte 30000") as error:
+            download(f"{server.url}/file", target, progress=False)
+        assert "\n" not in str(error.value)
+        assert not partial.exists()
+        assert download(f"{server.url}/file", target, progress=False).read_bytes() == payload
+
+
+def test_a_redirect_loop_is_one_line(capsys, tmp_path: Path) -> None:
+    with serve_bytes(b"") as server:
+        code, _, err = run_cli(
+            capsys, *data_args(tmp_path), "fetch", "nyu-labeled", "--url", f"{server.url}/loop"
+        )
+    assert code == 2
+    one_line_error(err, "/loop: download failed: HTTP 302")
