@@ -73,34 +73,75 @@ def _gravity_arrow(k: Intrinsics, start_m: np.ndarray, down: np.ndarray, length_
     return tuple(np.round(tail).astype(int)), tuple(np.round(head).astype(int))
 
 
+LABEL_FONT, LABEL_SCALE = cv2.FONT_HERSHEY_SIMPLEX, 0.45
+
+
+def _label_box(
+    text: str, mask: np.ndarray, taken: list[tuple[int, int, int, int]]
+) -> tuple[int, int, int, int]:
+    """Where (x, y, w, h; y the top) a surface's label goes: centred on the surface pixel nearest
+    its median that lets the label stay inside the picture without covering a label already
+    placed (``taken``); at the median if no pixel does."""
+    (width, height), baseline = cv2.getTextSize(text, LABEL_FONT, LABEL_SCALE, 1)
+    width, height = width + 2, height + baseline + 2
+    rows, cols = np.nonzero(mask)
+    centre = np.array([np.median(cols), np.median(rows)])
+    order = np.argsort(np.hypot(cols - centre[0], rows - centre[1]))
+    image_h, image_w = mask.shape
+    for i in order[:: max(1, len(order) // 400)]:
+        x, y = int(cols[i]) - width // 2, int(rows[i]) - height // 2
+        inside = x >= 0 and y >= 0 and x + width <= image_w and y + height <= image_h
+        clear = all(x + width <= a or a + c <= x or y + height <= b or b + d <= y for a, b, c, d in taken)
+        if inside and clear:
+            return x, y, width, height
+    x = int(np.clip(centre[0] - width // 2, 0, max(image_w - width, 0)))
+    y = int(np.clip(centre[1] - height // 2, 0, max(image_h - height, 0)))
+    return x, y, width, height
+
+
+def _outlined_text(
+    canvas: np.ndarray, text: str, origin: tuple[int, int], scale: float, colour: tuple
+) -> None:
+    """``text`` in ``colour`` with a black outline: the outline is the same thin text drawn a pixel
+    off in every direction (a thicker stroke would advance each glyph further and drift apart)."""
+    x, y = origin
+    for dx, dy in ((-1, -1), (0, -1), (1, -1), (-1, 0), (1, 0), (-1, 1), (0, 1), (1, 1)):
+        cv2.putText(canvas, text, (x + dx, y + dy), LABEL_FONT, scale, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(canvas, text, origin, LABEL_FONT, scale, colour, 1, cv2.LINE_AA)
+
+
+def _put_label(canvas: np.ndarray, text: str, box: tuple[int, int, int, int], colour: tuple) -> None:
+    x, y, _, height = box
+    _outlined_text(canvas, text, (x + 1, y + height - 4), LABEL_SCALE, colour)
+
+
 def draw_planes(scene: Scene, geometry: SceneGeometry) -> np.ndarray:
-    """RGB uint8 picture: each surface tinted and outlined with its kind, label and height,
-    and gravity drawn as an arrow 0.3 m long from a point 0.4 m above the largest surface."""
+    """RGB uint8 picture: each surface tinted and outlined with its kind, label and height (labels
+    placed so that none covers another), and gravity drawn as an arrow 0.3 m long from a point
+    0.4 m above the largest surface."""
     canvas = scene.rgb.astype(np.float32)
     for index, surface in enumerate(geometry.surfaces):
         colour = np.array(PALETTE[index % len(PALETTE)], np.float32)
         canvas[surface.mask] = 0.45 * canvas[surface.mask] + 0.55 * colour
     canvas = canvas.astype(np.uint8)
+    source = f"gravity: {geometry.gravity.source} ({geometry.gravity.confidence:.2f})"
+    (title_w, title_h), _ = cv2.getTextSize(source, LABEL_FONT, 0.55, 1)
+    taken = [(0, 0, title_w + 16, title_h + 16)]
     for index, surface in enumerate(geometry.surfaces):
         colour = PALETTE[index % len(PALETTE)]
         contours, _ = cv2.findContours(
             surface.mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE
         )
         cv2.drawContours(canvas, contours, -1, colour, 2, cv2.LINE_AA)
-        rows, cols = np.nonzero(surface.mask)
         height = "" if surface.height_above_floor_m is None else f" {surface.height_above_floor_m:.2f} m"
         text = f"{surface.label or surface.kind}{height} {surface.area_m2:.2f} m2"
-        where = (int(np.median(cols)) - 40, int(np.median(rows)))
-        cv2.putText(canvas, text, where, cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 3, cv2.LINE_AA)
-        cv2.putText(canvas, text, where, cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
+        box = _label_box(text, surface.mask, taken)
+        taken.append(box)
+        _put_label(canvas, text, box, (255, 255, 255))
     if geometry.surfaces:
         anchor = geometry.surfaces[0].origin_m - 0.4 * geometry.gravity.down
         tail, head = _gravity_arrow(scene.intrinsics, anchor, geometry.gravity.down, 0.3)
         cv2.arrowedLine(canvas, tail, head, (255, 255, 0), 3, cv2.LINE_AA, tipLength=0.25)
-        cv2.putText(
-            canvas, "g", (head[0] + 6, head[1]), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (255, 255, 0), 2, cv2.LINE_AA
-        )
-    source = f"gravity: {geometry.gravity.source} ({geometry.gravity.confidence:.2f})"
-    cv2.putText(canvas, source, (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (0, 0, 0), 3, cv2.LINE_AA)
-    cv2.putText(canvas, source, (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (255, 255, 0), 1, cv2.LINE_AA)
+        _outlined_text(canvas, "g", (head[0] + 6, head[1]), 0.7, (255, 255, 0))
+    _outlined_text(canvas, source, (8, 20), 0.55, (255, 255, 0))
     return canvas
