@@ -80,23 +80,24 @@ def _label_box(
     text: str, mask: np.ndarray, taken: list[tuple[int, int, int, int]]
 ) -> tuple[int, int, int, int]:
     """Where (x, y, w, h; y the top) a surface's label goes: centred on the surface pixel nearest
-    its median that lets the label stay inside the picture without covering a label already
-    placed (``taken``); at the median if no pixel does."""
+    its median that keeps the label inside the picture and off every label already placed
+    (``taken``); where the surface has no room, at the free place nearest its median."""
     (width, height), baseline = cv2.getTextSize(text, LABEL_FONT, LABEL_SCALE, 1)
     width, height = width + 2, height + baseline + 2
+    image_h, image_w = mask.shape
     rows, cols = np.nonzero(mask)
     centre = np.array([np.median(cols), np.median(rows)])
-    order = np.argsort(np.hypot(cols - centre[0], rows - centre[1]))
-    image_h, image_w = mask.shape
-    for i in order[:: max(1, len(order) // 400)]:
-        x, y = int(cols[i]) - width // 2, int(rows[i]) - height // 2
-        inside = x >= 0 and y >= 0 and x + width <= image_w and y + height <= image_h
-        clear = all(x + width <= a or a + c <= x or y + height <= b or b + d <= y for a, b, c, d in taken)
-        if inside and clear:
-            return x, y, width, height
-    x = int(np.clip(centre[0] - width // 2, 0, max(image_w - width, 0)))
-    y = int(np.clip(centre[1] - height // 2, 0, max(image_h - height, 0)))
-    return x, y, width, height
+    grid_rows, grid_cols = np.mgrid[0:image_h:4, 0:image_w:4]
+    for candidate_cols, candidate_rows in ((cols, rows), (grid_cols.ravel(), grid_rows.ravel())):
+        order = np.argsort(np.hypot(candidate_cols - centre[0], candidate_rows - centre[1]))
+        for i in order[:: max(1, len(order) // 2000)]:
+            x, y = int(candidate_cols[i]) - width // 2, int(candidate_rows[i]) - height // 2
+            inside = x >= 0 and y >= 0 and x + width <= image_w and y + height <= image_h
+            if inside and all(
+                x + width <= a or a + c <= x or y + height <= b or b + d <= y for a, b, c, d in taken
+            ):
+                return x, y, width, height
+    return int(np.clip(centre[0] - width // 2, 0, max(image_w - width, 0))), 0, width, height
 
 
 def _outlined_text(
