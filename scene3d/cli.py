@@ -29,8 +29,8 @@ from scene3d.detection.data import AugmentParams
 from scene3d.detection.evaluate import run_evaluation
 from scene3d.detection.experiment import difference_markdown, read_experiment, run_experiment, table_markdown
 from scene3d.detection.train import TrainParams, run_training
-from scene3d.engines import ENGINES, STOP_SIGNALS
-from scene3d.errors import InputError, Interrupted, JobError, Scene3dError, one_line
+from scene3d.engines import ENGINES
+from scene3d.errors import STOP_SIGNALS, InputError, Interrupted, JobError, Scene3dError, one_line
 from scene3d.generate import (
     JobConfig,
     expand_scenes,
@@ -539,7 +539,9 @@ def _generate(args: argparse.Namespace) -> int:
 
 def _train(args: argparse.Namespace) -> int:
     folders = [Path(f) for f in _split(args.train)]
-    check_apart(args.out, [*folders, *([Path(args.init_weights)] if args.init_weights else [])])
+    check_apart(
+        args.out, [*folders, *([Path(args.init_weights)] if args.init_weights else [])], allow_inside=True
+    )
     params = TrainParams(
         iterations=args.iterations,
         batch=args.batch,
@@ -563,7 +565,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     if args.out is None:
         evaluation = run_evaluation(args.model, args.test)
     else:
-        check_apart(args.out, [args.model, args.test])
+        check_apart(args.out, [args.model, args.test], allow_inside=True)
         with staged_dir(args.out, args.overwrite) as staging:
             evaluation = run_evaluation(args.model, args.test, staging)
     per = ", ".join(f"{name} {ap:.3f}" for name, ap in evaluation.per_category_ap50.items())
@@ -582,6 +584,7 @@ def _experiment(args: argparse.Namespace) -> int:
             *experiment.synthetic_tests.values(),
             *([experiment.real_train] if experiment.real_train is not None else []),
         ],
+        allow_inside=True,
     )
     if args.resume:
         if not args.out.is_dir():

@@ -19,7 +19,6 @@ nothing beyond the standard library.
 from __future__ import annotations
 
 import concurrent.futures
-import contextlib
 import ctypes
 import itertools
 import multiprocessing
@@ -33,7 +32,7 @@ from collections.abc import Callable, Iterator
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Protocol
 
-from scene3d.errors import InputError, JobError, Scene3dError
+from scene3d.errors import STOP_SIGNALS, InputError, JobError, Scene3dError, stop_signals_blocked
 
 ENGINES = ("local", "ray")
 """Engine names for ``scene3d generate --engine``."""
@@ -41,9 +40,8 @@ ENGINES = ("local", "ray")
 IN_FLIGHT_PER_WORKER = 4
 """Tasks handed out ahead per worker: keeps workers busy while bounding held results."""
 
-STOP_SIGNALS = frozenset({signal.SIGINT, signal.SIGTERM, signal.SIGHUP})
-"""The signals that stop a job (the caller handles them; local workers ignore them)."""
 _PR_SET_PDEATHSIG = 1
+"""prctl(2)'s option setting the signal a process gets when its parent dies (linux/prctl.h)."""
 
 
 class Engine(Protocol):
@@ -77,20 +75,6 @@ class InProcessEngine:
 
     def close(self, abort: bool = False) -> None:
         self.finalizer()
-
-
-@contextlib.contextmanager
-def _stop_signals_blocked() -> Iterator[None]:
-    """Hold back STOP_SIGNALS in this thread for the block (one that arrives meanwhile is
-    delivered after it). A process started in the block starts with them blocked: a worker
-    until _worker_setup ignores them, multiprocessing's resource tracker for good (it
-    ignores SIGINT and SIGTERM itself). None dies of, or prints a traceback for, a signal
-    sent to the whole process group."""
-    previous = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
-    try:
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
 def _watch_parent(parent: int) -> None:
@@ -143,7 +127,10 @@ class ProcessEngine(_NumberedEngine):
         self.pool = self._start()
 
     def _start(self) -> concurrent.futures.ProcessPoolExecutor:
-        with _stop_signals_blocked():  # the pool may start multiprocessing's resource tracker
+        # processes started with the stop signals blocked keep them so: a worker until
+        # _worker_setup ignores them, multiprocessing's resource tracker (started by the
+        # pool) for good, so that neither dies of a signal sent to the whole process group
+        with stop_signals_blocked():
             return concurrent.futures.ProcessPoolExecutor(
                 self.workers,
                 multiprocessing.get_context("spawn"),
@@ -160,7 +147,7 @@ class ProcessEngine(_NumberedEngine):
             while waiting and len(running) < self.workers * IN_FLIGHT_PER_WORKER and broken is None:
                 number, task = waiting.pop()
                 try:
-                    with _stop_signals_blocked():  # a submit may start a worker process
+                    with stop_signals_blocked():  # a submit may start a worker process
                         running[self.pool.submit(function, task)] = (number, task)
                 except BrokenProcessPool as error:
                     waiting.append((number, task))

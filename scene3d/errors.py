@@ -9,7 +9,10 @@ in scene3d.
 
 from __future__ import annotations
 
+import contextlib
 import reprlib
+import signal
+from collections.abc import Iterator
 from pathlib import Path
 
 
@@ -58,6 +61,22 @@ class Interrupted(KeyboardInterrupt):
 
     def __reduce__(self) -> tuple:
         return (type(self), (self.signum, self.hint))
+
+
+STOP_SIGNALS = frozenset({signal.SIGINT, signal.SIGTERM, signal.SIGHUP})
+"""The signals that stop a command (the command line turns them into Interrupted)."""
+
+
+@contextlib.contextmanager
+def stop_signals_blocked() -> Iterator[None]:
+    """Hold back STOP_SIGNALS in this thread for the block: one that arrives meanwhile is
+    delivered (and raises) right after it, so the block is never cut in two. A process
+    started in the block inherits the blocked signals."""
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
 def one_line(text: str, limit: int = 200) -> str:

@@ -389,9 +389,8 @@ def _check_resumable(job_file: Path, config: JobConfig, inputs: dict) -> None:
         raise InputError(
             job_file, f"{error.reason}; the job cannot be resumed, start again with --overwrite"
         ) from None
-    if not isinstance(started, dict) or {
-        k: started.get(k) for k in ("scene3d_version", "config")
-    } != _job_json(config):
+    started = started if isinstance(started, dict) else {}
+    if {key: started.get(key) for key in ("scene3d_version", "config")} != _job_json(config):
         raise InputError(job_file, "was written for a different config; resume with the same settings")
     recorded = started.get("inputs") if isinstance(started.get("inputs"), dict) else {}
     for kind, what in (("scenes", "scene"), ("objects", "object")):

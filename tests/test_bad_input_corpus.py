@@ -211,8 +211,8 @@ CASES: dict[str, Case] = {
     ),
     "broken-detector-checkpoint": broken_checkpoint,
     "train-folder-without-coco": lambda tmp: (
-        ["train", "--train", str(tmp / "images"), "--out", str(tmp / "out")],
-        str(tmp / "images"),
+        ["train", "--train", str(tmp), "--out", str(tmp / "out")],
+        str(tmp),
         "has no coco.json",
     ),
     "resume-without-a-job": resume_nothing,

@@ -134,6 +134,19 @@ def test_an_output_holding_or_inside_an_input_is_refused(capsys, tmp_path: Path,
         assert listing(scene) == before
 
 
+def test_a_training_run_never_replaces_the_data_it_trains_on(capsys, tmp_path: Path) -> None:
+    """A run folder inside a training set is fine (it destroys nothing); one holding it is not."""
+    data = tmp_path / "sets" / "train"
+    data.mkdir(parents=True)
+    (data / "coco.json").write_text("{}")
+    code, _, err = run_cli(
+        capsys, "train", "--train", str(data), "--out", str(tmp_path / "sets"), "--overwrite"
+    )
+    assert code == 2
+    one_line_error(err, "holds the input", str(data))
+    assert (data / "coco.json").read_text() == "{}"
+
+
 def test_an_overwrite_never_deletes_the_job_file_it_reads(capsys, tmp_path: Path) -> None:
     out = tmp_path / "out"
     out.mkdir()

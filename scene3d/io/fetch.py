@@ -18,7 +18,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from scene3d.errors import InputError, excerpt, one_line
-from scene3d.io.files import make_folder
+from scene3d.io.files import make_folder, member_path
 
 NYU_LABELED_URL = "http://horatio.cs.nyu.edu/mit/silberman/nyu_depth_v2/nyu_depth_v2_labeled.mat"
 """The official NYU Depth v2 labeled set (about 2.8 GB); ``$SCENE3D_NYU_LABELED_URL`` overrides it."""
@@ -55,8 +55,8 @@ def download(url: str, target: Path, progress: bool | None = None, timeout_s: fl
     target = Path(target)
     if target.is_file():
         return target
-    partial = target.with_name(target.name + ".part")
     make_folder(target.parent)
+    partial = member_path(target.parent, target.name + ".part")
     have = partial.stat().st_size if partial.is_file() else 0
     request = urllib.request.Request(url, headers={"Range": f"bytes={have}-"} if have else {})
     try:

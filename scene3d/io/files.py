@@ -24,7 +24,7 @@ from pathlib import Path
 
 import yaml
 
-from scene3d.errors import InputError, JobError, excerpt, one_line
+from scene3d.errors import InputError, JobError, excerpt, one_line, stop_signals_blocked
 
 MAX_JSON_BYTES = 16 << 20
 """Largest JSON file read (descriptions and records are a few kB)."""
@@ -32,6 +32,8 @@ MAX_SETTINGS_BYTES = 1 << 20
 """Largest YAML settings file read."""
 MAX_NESTING = 32
 """Deepest nesting of lists and mappings accepted in a JSON or YAML file."""
+MAX_TEXT_BYTES = 16 << 20
+"""Largest text file of numbers or names read (TUM lists, SUN RGB-D calibration files)."""
 
 
 def write_bytes_atomic(path: Path, data: bytes) -> None:
@@ -94,9 +96,13 @@ def sha256_hex(data: bytes) -> str:
 
 
 def file_sha256(path: Path) -> str:
-    """The SHA-256 of a file's bytes as 64 hex digits (read in chunks)."""
-    with open(path, "rb") as handle:
-        return hashlib.file_digest(handle, "sha256").hexdigest()
+    """The SHA-256 of a file's bytes as 64 hex digits (read in chunks); InputError naming the
+    file if it cannot be read."""
+    try:
+        with open(path, "rb") as handle:
+            return hashlib.file_digest(handle, "sha256").hexdigest()
+    except OSError as error:
+        raise InputError(path, f"cannot be read ({error.strerror})") from None
 
 
 def read_limited(path: Path, limit: int, missing: str = "file not found") -> bytes:
@@ -321,15 +327,16 @@ def check_output_dir(out: Path, overwrite: bool) -> None:
         raise InputError(out, "already exists and is not empty (pass --overwrite to replace it)")
 
 
-def check_apart(out: Path, inputs: Iterable[Path]) -> None:
-    """InputError naming ``out`` if the output folder holds one of ``inputs`` or lies inside
-    one (replacing or filling it would destroy or change that input)."""
+def check_apart(out: Path, inputs: Iterable[Path], allow_inside: bool = False) -> None:
+    """InputError naming ``out`` if the output folder holds one of ``inputs`` (replacing it
+    would destroy that input) or, unless ``allow_inside``, lies inside one (filling it
+    would change that input)."""
     target = Path(out).resolve()
     for item in inputs:
         source = Path(item).resolve()
         if source.is_relative_to(target):
             raise InputError(out, f"holds the input {item}; choose an output folder apart from the inputs")
-        if target.is_relative_to(source):
+        if not allow_inside and target.is_relative_to(source):
             raise InputError(
                 out, f"lies inside the input {item}; choose an output folder apart from the inputs"
             )
@@ -341,8 +348,9 @@ def _swap_in(staging: Path, final: Path) -> None:
     try:
         if final.exists():
             retired = final.with_name(f".{final.name}.old-{os.getpid()}")
-            os.replace(final, retired)
-            os.replace(staging, final)
+            with stop_signals_blocked():  # never the old folder moved aside and the new one not in
+                os.replace(final, retired)
+                os.replace(staging, final)
             shutil.rmtree(retired)
         else:
             os.replace(staging, final)

@@ -45,7 +45,8 @@ import numpy as np
 
 from scene3d.camera import Intrinsics
 from scene3d.errors import InputError
-from scene3d.io.images import read_rgb
+from scene3d.io.files import read_limited
+from scene3d.io.images import MAX_IMAGE_BYTES, check_pixels, read_rgb
 from scene3d.scene import NO_READING, Scene
 
 NO_DISPARITY = 2047
@@ -146,13 +147,14 @@ def disparity_to_metres(disparity: np.ndarray) -> np.ndarray:
 def read_disparity_pgm(path: Path) -> np.ndarray:
     """The raw disparity image (H, W) uint16 of a NYU depth PGM, payload read little-endian."""
     path = Path(path)
-    if not path.is_file():
-        raise InputError(path, "file not found")
-    data = path.read_bytes()
+    data = read_limited(path, MAX_IMAGE_BYTES)
     header = _PGM_HEADER.match(data)
     if header is None:
         raise InputError(path, f"not a binary PGM (expected a 'P5' header, file starts {data[:16]!r})")
     width, height, maxval = (int(value) for value in header.groups())
+    if width < 1 or height < 1:
+        raise InputError(path, f"the header declares an empty {width}x{height} image")
+    check_pixels(path, width, height)
     if maxval <= 255:
         raise InputError(path, f"expected a 16-bit PGM (maxval > 255), got maxval {maxval}")
     payload = data[header.end() :]

@@ -30,7 +30,8 @@ from pathlib import Path
 import numpy as np
 
 from scene3d.camera import Intrinsics
-from scene3d.errors import InputError
+from scene3d.errors import InputError, excerpt
+from scene3d.io.files import MAX_TEXT_BYTES, read_limited
 from scene3d.io.images import read_image, read_rgb
 from scene3d.scene import NO_READING, Scene
 
@@ -58,10 +59,9 @@ def gravity_from_rtilt(rtilt: np.ndarray) -> np.ndarray:
 
 
 def _numbers(path: Path) -> np.ndarray:
-    if not path.is_file():
-        raise InputError(path, "file not found")
+    text = read_limited(path, MAX_TEXT_BYTES)
     try:
-        rows = [line.split() for line in path.read_text(encoding="utf-8").splitlines() if line.strip()]
+        rows = [line.split() for line in text.decode("utf-8").splitlines() if line.strip()]
         values = np.array([[float(value) for value in row] for row in rows])
     except (UnicodeDecodeError, ValueError):
         raise InputError(path, "expected rows of numbers separated by spaces") from None
@@ -110,14 +110,15 @@ def _only_file(folder: Path, pattern: str) -> Path:
 
 def _scene_type(folder: Path) -> str:
     path = folder / "scene.txt"
-    if not path.is_file():
-        raise InputError(path, "file not found (a SUN RGB-D frame folder names its scene type there)")
+    text = read_limited(
+        path, MAX_TEXT_BYTES, "file not found (a SUN RGB-D frame folder names its scene type there)"
+    )
     try:
-        words = path.read_text(encoding="utf-8").split()
+        words = text.decode("utf-8").split()
     except UnicodeDecodeError:
         raise InputError(path, "not a text file") from None
     if len(words) != 1:
-        raise InputError(path, f"expected one scene type word, got {' '.join(words)!r}")
+        raise InputError(path, f"expected one scene type word, got {excerpt(' '.join(words))}")
     return words[0]
 
 

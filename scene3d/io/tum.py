@@ -31,6 +31,7 @@ import numpy as np
 
 from scene3d.camera import Intrinsics
 from scene3d.errors import InputError
+from scene3d.io.files import MAX_TEXT_BYTES, read_limited
 from scene3d.io.images import read_image, read_rgb
 from scene3d.scene import Scene
 
@@ -72,10 +73,8 @@ class TumFrame:
 def read_file_list(path: Path) -> list[StampedFile]:
     """Parse a TUM list file; blank lines and '#' comments are skipped, fields split on spaces/commas/tabs."""
     path = Path(path)
-    if not path.is_file():
-        raise InputError(path, "file not found")
     try:
-        lines = path.read_text(encoding="utf-8").splitlines()
+        lines = read_limited(path, MAX_TEXT_BYTES).decode("utf-8").splitlines()
     except UnicodeDecodeError:
         raise InputError(path, "not a text file") from None
     entries = []

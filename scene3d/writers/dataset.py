@@ -190,10 +190,6 @@ class RecordFiles:
     def __iter__(self) -> Iterator[dict]:
         return (self.read(index) for index in range(self.count))
 
-    def exists(self, index: int) -> bool:
-        """Whether image ``index`` is complete (its record is written)."""
-        return record_path(self.folder, index).is_file()
-
     def read(self, index: int) -> dict:
         """Image ``index``'s record (InputError naming it if it is not a JSON object)."""
         record = read_json(record_path(self.folder, index))
