@@ -25,38 +25,48 @@ def _grown(box: tuple[slice, slice], margin_px: int, shape: tuple[int, ...]) -> 
     )
 
 
-def match_colour(
+def colour_gains(
     background_rgb: np.ndarray, layers: list[Layer], instances: np.ndarray, strength: float, ring_px: int = 12
-) -> list[Layer]:
-    """Layers tinted towards the scene's light around them.
+) -> list[np.ndarray | None]:
+    """Per-channel gains (3,) float32 tinting each layer towards the scene's light around it.
 
-    For each visible object, the per-channel mean of the background in a ring
-    ``ring_px`` wide around its visible pixels (other objects excluded) and the mean
-    of its own visible colour give a gain ``(ring / object) ** strength`` per channel,
-    clipped to [0.5, 2], applied to its colour: 0 leaves objects as rendered, 1 would
-    give them the surroundings' mean colour. Objects with no visible pixel or no ring
-    are unchanged.
+    For each visible object, the per-channel mean of the background in a ring ``ring_px``
+    wide around its visible pixels (other objects excluded) and the mean of its own visible
+    colour give a gain ``(ring / object) ** strength`` per channel, clipped to [0.5, 2]: 0
+    leaves objects as rendered, 1 would give them the surroundings' mean colour. None for an
+    object with no visible pixel or no ring, or with strength 0.
     """
     if strength == 0:
-        return layers
+        return [None] * len(layers)
     kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * ring_px + 1, 2 * ring_px + 1))
-    matched = []
+    gains: list[np.ndarray | None] = []
     for index, layer in enumerate(layers):
         mine = instances[layer.box] == index + 1
-        if not mine.any():
-            matched.append(layer)
-            continue
         around_box = _grown(layer.box, ring_px, instances.shape)
         mine_around = instances[around_box] == index + 1
         ring = (cv2.dilate(mine_around.astype(np.uint8), kernel) > 0) & (instances[around_box] == 0)
-        if not ring.any():
-            matched.append(layer)
+        if not mine.any() or not ring.any():
+            gains.append(None)
             continue
         own = layer.rgb[mine].mean(axis=0) + 1e-3
         around = background_rgb[around_box][ring].astype(np.float32).mean(axis=0) / 255.0 + 1e-3
-        gain = np.clip((around / own) ** strength, 0.5, 2.0).astype(np.float32)
-        matched.append(Layer(np.clip(layer.rgb * gain, 0.0, 1.0), layer.alpha, layer.origin_xy))
-    return matched
+        gains.append(np.clip((around / own) ** strength, 0.5, 2.0).astype(np.float32))
+    return gains
+
+
+def apply_gains(layers: list[Layer], gains: list[np.ndarray | None]) -> list[Layer]:
+    """Layers with their colour multiplied by their gain (unchanged where the gain is None)."""
+    return [
+        layer if gain is None else Layer(np.clip(layer.rgb * gain, 0.0, 1.0), layer.alpha, layer.origin_xy)
+        for layer, gain in zip(layers, gains, strict=True)
+    ]
+
+
+def match_colour(
+    background_rgb: np.ndarray, layers: list[Layer], instances: np.ndarray, strength: float, ring_px: int = 12
+) -> list[Layer]:
+    """Layers tinted towards the scene's light around them (see colour_gains)."""
+    return apply_gains(layers, colour_gains(background_rgb, layers, instances, strength, ring_px))
 
 
 @dataclass(frozen=True)

@@ -542,7 +542,7 @@ def _refit_up(cloud: SceneCloud, up: np.ndarray, params: PlaneParams) -> np.ndar
     return up
 
 
-def _plane_frame(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def plane_frame(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """In-plane axes: u along the camera x axis projected on the plane, v = normal x u."""
     axis_u = np.array([1.0, 0.0, 0.0]) - normal[0] * normal
     if np.linalg.norm(axis_u) < 1e-6:
@@ -726,7 +726,7 @@ def support_surfaces(
         )
         readings = np.bincount(components[on_plane], minlength=count)
         facing = np.bincount(components[on_plane & facing_up], minlength=count)
-        axis_u, axis_v = _plane_frame(plane.normal)
+        axis_u, axis_v = plane_frame(plane.normal)
         for component in range(1, count):
             area_px = stats[component, cv2.CC_STAT_AREA]
             too_small = area_px * stride**2 < params.min_pixels

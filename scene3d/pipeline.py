@@ -13,12 +13,13 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from scene3d.annotate import Silhouette, annotate, overlap_share, silhouette
+from scene3d.annotate import Annotation, Silhouette, annotate, overlap_share, silhouette
 from scene3d.appearance import (
     SensorParams,
     SensorProfile,
     ShadowParams,
-    match_colour,
+    apply_gains,
+    colour_gains,
     match_sensor,
     sensor_profile,
     shadow_factors,
@@ -141,13 +142,14 @@ class ScenePreparation:
     """What every composite on one scene shares under one CompositeParams, computed once.
 
     Attributes:
-        space: where objects may stand (over the geometry's target surfaces).
+        space: where objects may stand (over the geometry's target surfaces); None for a frame
+            of a video, whose objects stand in the world (scene3d.sequence).
         occlusion: the scene depth objects are z-tested against.
         sensor: the background's blur and noise (None when sensor effects are off).
         depth_sensor: the errors of the scene's depth sensor (None when sensor depth is off).
     """
 
-    space: PlacementSpace
+    space: PlacementSpace | None
     occlusion: OcclusionReference
     sensor: SensorProfile | None
     depth_sensor: DepthSensor | None
@@ -213,7 +215,7 @@ def render_object(
     )
 
 
-def _visible_instances(reference: OcclusionReference, objects: list[RenderedObject]) -> np.ndarray:
+def visible_instance_map(reference: OcclusionReference, objects: list[RenderedObject]) -> np.ndarray:
     """The exclusive instance map (H, W) of rendered objects against the scene."""
     return visible_instances_against(
         reference, [o.depth_m for o in objects], [o.layer.origin_xy for o in objects]
@@ -229,7 +231,7 @@ def _rejection(
         overlap_share(candidate.silhouette.mask, o.silhouette.mask) > params.max_overlap for o in objects[:-1]
     ):
         return f"overlapping another object by more than {params.max_overlap:.0%}"
-    instances = _visible_instances(reference, objects)
+    instances = visible_instance_map(reference, objects)
     for index, rendered in enumerate(objects):
         total = rendered.silhouette.px_count_all
         visible = np.count_nonzero(instances[rendered.layer.box] == index + 1)
@@ -287,7 +289,7 @@ FOOTPRINT_OUTLINE_TOLERANCE_M = 0.002
 """Footprint outlines for contact shadows are simplified to this many metres."""
 
 
-def _outline(hull: np.ndarray, tolerance_m: float) -> np.ndarray:
+def footprint_outline(hull: np.ndarray, tolerance_m: float = FOOTPRINT_OUTLINE_TOLERANCE_M) -> np.ndarray:
     """Vertices (M, 2) float64 of a cv2 convex hull (M0, 1, 2) simplified to ``tolerance_m``."""
     return cv2.approxPolyDP(hull, tolerance_m, closed=True)[:, 0, :].astype(np.float64)
 
@@ -304,7 +306,7 @@ def _shadowed(
             uv = space.surfaces[index].to_plane_uv(placement.vertices_m).astype(np.float32)
             near, factor = shadow_factors(
                 space.pixel_uv_m[index],
-                _outline(cv2.convexHull(uv), FOOTPRINT_OUTLINE_TOLERANCE_M),
+                footprint_outline(cv2.convexHull(uv)),
                 params.falloff_m(placement.footprint_radius_m),
                 params.strength,
             )
@@ -342,31 +344,64 @@ def make_composite(
         scene, prepared, assets, count, rng, renderer, lighting, params, order, refusals
     )
     with stage("compose"):
-        instances = _visible_instances(prepared.occlusion, objects)
         background = _shadowed(scene.rgb, prepared.space, objects, params.shadows)
-        layers = match_colour(background, [o.layer for o in objects], instances, params.colour_match)
-        if params.sensor is not None:
-            layers = match_sensor(layers, instances, prepared.sensor, rng, params.sensor)
-        placements = tuple(o.placement for o in objects)
-        depth = composite_depth(
-            scene.depth_m, instances, [o.depth_m for o in objects], [o.layer.origin_xy for o in objects]
-        )
-        if prepared.depth_sensor is not None:
-            depth = simulate_readings(depth, instances > 0, scene.intrinsics, prepared.depth_sensor, rng)
-        annotations = annotate(
-            instances,
-            [o.silhouette for o in objects],
-            [(p.asset.name, p.asset.category) for p in placements],
-            [p.pose for p in placements],
-        )
+        composed = compose_objects(scene, objects, background, prepared, params, blender, rng)
         return Composite(
             scene.scene_id,
             scene.intrinsics,
-            blender.blend(background, layers, instances),
-            instances,
-            depth,
-            placements,
-            tuple(annotations),
+            composed.rgb,
+            composed.instances,
+            composed.depth_m,
+            tuple(o.placement for o in objects),
+            composed.annotations,
             reason,
             dict(sorted(refusals.items())),
         )
+
+
+@dataclass(frozen=True, eq=False)
+class ComposedImage:
+    """Rendered objects put into a background: colour (H, W, 3) uint8, the exclusive instance map
+    (H, W) int32 (object k at k + 1), depth (H, W) float32 metres, and the annotations."""
+
+    rgb: np.ndarray
+    instances: np.ndarray
+    depth_m: np.ndarray
+    annotations: tuple[Annotation, ...]
+
+
+def compose_objects(
+    scene: Scene,
+    objects: list[RenderedObject],
+    background_rgb: np.ndarray,
+    prepared: ScenePreparation,
+    params: CompositeParams,
+    blender: Blender,
+    rng: np.random.Generator,
+    gains: list[np.ndarray | None] | None = None,
+) -> ComposedImage:
+    """The compose stage: visibility against the scene's depth, colour matched (with ``gains``
+    where given, else measured here; see scene3d.appearance.colour_gains), blur and noise,
+    blending into ``background_rgb``, the depth as the sensor reads it, and the annotations."""
+    instances = visible_instance_map(prepared.occlusion, objects)
+    layers = [o.layer for o in objects]
+    if gains is None:
+        gains = colour_gains(background_rgb, layers, instances, params.colour_match)
+    layers = apply_gains(layers, gains)
+    if params.sensor is not None:
+        layers = match_sensor(layers, instances, prepared.sensor, rng, params.sensor)
+    depth = composite_depth(
+        scene.depth_m, instances, [o.depth_m for o in objects], [o.layer.origin_xy for o in objects]
+    )
+    if prepared.depth_sensor is not None:
+        depth = simulate_readings(depth, instances > 0, scene.intrinsics, prepared.depth_sensor, rng)
+    placements = [o.placement for o in objects]
+    annotations = annotate(
+        instances,
+        [o.silhouette for o in objects],
+        [(p.asset.name, p.asset.category) for p in placements],
+        [p.pose for p in placements],
+    )
+    return ComposedImage(
+        blender.blend(background_rgb, layers, instances), instances, depth, tuple(annotations)
+    )

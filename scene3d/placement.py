@@ -307,12 +307,12 @@ def _unit_disc_pattern() -> np.ndarray:
 _UNIT_DISC = _unit_disc_pattern()
 
 
-def _disc_points(centre_uv_m: np.ndarray, radius_m: float) -> np.ndarray:
+def disc_points(centre_uv_m: np.ndarray, radius_m: float) -> np.ndarray:
     """The centre and two rings (8 and 16 points) of a disc, plane coordinates (25, 2)."""
     return centre_uv_m + radius_m * _UNIT_DISC
 
 
-def _choose_rest(asset: ObjectAsset, rng: np.random.Generator, upright_probability: float) -> RestingPose:
+def choose_rest(asset: ObjectAsset, rng: np.random.Generator, upright_probability: float) -> RestingPose:
     """Upright with ``upright_probability``, else a lying stable pose by its probability."""
     poses = asset.resting_poses
     if len(poses) == 1 or rng.random() < upright_probability:
@@ -358,7 +358,7 @@ def place_asset(
     meets no other object's cylinder, and contains no scene point between ``clearance_m`` and
     the object's height (plus margin) above the surface.
     """
-    rest = _choose_rest(asset, rng, params.upright_probability)
+    rest = choose_rest(asset, rng, params.upright_probability)
     radius = rest.footprint_radius_m + params.margin_m
     size_m = max(rest.height_m, 2.0 * rest.footprint_radius_m)
     for _ in range(params.attempts_per_object):
@@ -379,7 +379,7 @@ def place_asset(
             yaw = facing_yaw(surface, uv) + float(rng.uniform(-jitter, jitter))
         else:
             yaw = float(rng.uniform(0.0, 2.0 * np.pi))
-        support = space.support(index, _disc_points(uv, radius), params.hidden_support_gap_m)
+        support = space.support(index, disc_points(uv, radius), params.hidden_support_gap_m)
         if support is None or space.seen_through(index, uv, radius):
             continue
         # over hidden support nothing is known under a seen point (a box's top): any blocks

@@ -44,7 +44,7 @@ FOCAL_RANGE_PX = (1.0, 1e6)
 """Focal lengths accepted, in pixels (real cameras: a few hundred to a few thousand)."""
 
 
-def _parse_intrinsics(spec_path: Path, raw: object) -> Intrinsics:
+def parse_intrinsics(spec_path: Path, raw: object) -> Intrinsics:
     if not isinstance(raw, dict):
         raise InputError(spec_path, "'intrinsics' must be an object with fx, fy, cx, cy, width, height")
     missing = [key for key in _INTRINSIC_KEYS if key not in raw]
@@ -126,7 +126,7 @@ def load_scene_folder(folder: Path) -> Scene:
     folder = Path(folder)
     spec_path = folder / "scene.json"
     spec = _read_spec(spec_path)
-    intrinsics = _parse_intrinsics(spec_path, spec["intrinsics"])
+    intrinsics = parse_intrinsics(spec_path, spec["intrinsics"])
     scale = spec_number(spec_path, "depth_scale_m", spec["depth_scale_m"])
     if not 0 < scale <= 1:
         raise InputError(

@@ -649,6 +649,27 @@ def camera_to_world(pose: CameraPose) -> np.ndarray:
     )
 
 
+def world_from_camera(pose: CameraPose) -> np.ndarray:
+    """4x4 world-from-camera transform (OpenCV camera axes) of a CameraPose."""
+    transform = np.eye(4)
+    transform[:3, :3] = camera_to_world(pose)
+    transform[:3, 3] = pose.position
+    return transform
+
+
+def camera_path(start: CameraPose, end: CameraPose, frames: int) -> list[CameraPose]:
+    """``frames`` camera poses from ``start`` to ``end``, position and angles evenly between."""
+    return [
+        CameraPose(
+            tuple(float(v) for v in np.add(start.position, t * np.subtract(end.position, start.position))),
+            start.pitch_deg + t * (end.pitch_deg - start.pitch_deg),
+            start.yaw_deg + t * (end.yaw_deg - start.yaw_deg),
+            start.roll_deg + t * (end.roll_deg - start.roll_deg),
+        )
+        for t in np.linspace(0.0, 1.0, frames)
+    ]
+
+
 def cast(raycaster: o3d.t.geometry.RaycastingScene, origin: np.ndarray, directions: np.ndarray) -> Hits:
     """Cast rays from one world ``origin`` along world ``directions`` (N, 3)."""
     rays = np.hstack([np.broadcast_to(origin, directions.shape), directions]).astype(np.float32)
@@ -867,6 +888,54 @@ def kinect_depth(
     return np.where(holes, 0.0, measured).astype(np.float32)
 
 
+def quick_frame(spec: RoomSpec, generator: str, k: Intrinsics = NYU_INTRINSICS, sensor: bool = True) -> Scene:
+    """A fast frame of ``spec`` for videos and tests: exact ray-cast depth (through the Kinect-like
+    noise and hole model with ``sensor``), colour the parts' albedo lit by a head light (no
+    shadows, ambient occlusion or area lights), labels and true gravity."""
+    rng = np.random.default_rng(spec.seed)
+    noise = ValueNoise(rng)
+    r_wc = camera_to_world(spec.camera)
+    directions = k.pixel_rays().reshape(-1, 3) @ r_wc.T
+    hits = cast(build_raycaster(spec.parts), np.array(spec.camera.position), directions)
+    z_true = hits.t.reshape(k.height, k.width)
+    view = -directions / np.linalg.norm(directions, axis=1, keepdims=True)
+    shading = 0.35 + 0.65 * np.clip(np.sum(hits.normals * view, axis=1), 0.0, 1.0)
+    radiance = albedo(spec.parts, hits, noise, spec.materials) * shading[:, None]
+    rgb = np.clip(np.round(radiance.reshape(k.height, k.width, 3) ** (1 / 2.2) * 255), 0, 255).astype(
+        np.uint8
+    )
+    depth = (
+        kinect_depth(z_true, k, noise, rng, spec.dropout_blobs)
+        if sensor
+        else np.where(np.isfinite(z_true), z_true, 0.0)
+    )
+    return _room_scene(spec, generator, k, rgb, depth.astype(np.float32), hits)
+
+
+def _room_scene(
+    spec: RoomSpec, generator: str, k: Intrinsics, rgb: np.ndarray, depth: np.ndarray, hits: Hits
+) -> Scene:
+    """The Scene of a rendered room: its labels from the hit parts, true gravity, metadata."""
+    r_wc = camera_to_world(spec.camera)
+    part_labels = np.array([part.label for part in spec.parts])
+    labels = np.where(hits.part >= 0, part_labels[hits.part], 0).reshape(k.height, k.width).astype(np.int32)
+    gravity = r_wc.T @ np.array([0.0, 0.0, -1.0])
+    metadata = {
+        "source": "procedural",
+        "generator": generator,
+        "seed": spec.seed,
+        "camera_height_m": float(spec.camera.position[2]),
+        "camera_pitch_deg": spec.camera.pitch_deg,
+        "camera_yaw_deg": spec.camera.yaw_deg,
+        "camera_roll_deg": spec.camera.roll_deg,
+        **spec.metadata,
+    }
+    label_names = {label: NYU_CLASSES[label - 1] for label in sorted({part.label for part in spec.parts})}
+    return Scene(
+        spec.scene_id, rgb, depth, k, labels, label_names, gravity / np.linalg.norm(gravity), metadata
+    )
+
+
 def render_room(spec: RoomSpec, generator: str, k: Intrinsics = NYU_INTRINSICS) -> Scene:
     """Render ``spec``: noisy Kinect-like depth, colour, NYU labels and true gravity (camera frame).
 
@@ -874,28 +943,10 @@ def render_room(spec: RoomSpec, generator: str, k: Intrinsics = NYU_INTRINSICS) 
     """
     rng = np.random.default_rng(spec.seed)
     noise = ValueNoise(rng)
-    parts = spec.parts
-    raycaster = build_raycaster(parts)
+    raycaster = build_raycaster(spec.parts)
     r_wc = camera_to_world(spec.camera)
-    origin = np.array(spec.camera.position)
-    hits = cast(raycaster, origin, k.pixel_rays().reshape(-1, 3) @ r_wc.T)
+    hits = cast(raycaster, np.array(spec.camera.position), k.pixel_rays().reshape(-1, 3) @ r_wc.T)
     z_true = hits.t.reshape(k.height, k.width)  # camera rays have z = 1, so t is z-depth
-    part_labels = np.array([part.label for part in parts])
-    labels = np.where(hits.part >= 0, part_labels[hits.part], 0).reshape(k.height, k.width).astype(np.int32)
     rgb = develop(render_colour(raycaster, spec, k, r_wc, noise, rng), k, rng)
     depth = kinect_depth(z_true, k, noise, rng, spec.dropout_blobs)
-    gravity = r_wc.T @ np.array([0.0, 0.0, -1.0])
-    metadata = {
-        "source": "procedural",
-        "generator": generator,
-        "seed": spec.seed,
-        "camera_height_m": float(origin[2]),
-        "camera_pitch_deg": spec.camera.pitch_deg,
-        "camera_yaw_deg": spec.camera.yaw_deg,
-        "camera_roll_deg": spec.camera.roll_deg,
-        **spec.metadata,
-    }
-    label_names = {label: NYU_CLASSES[label - 1] for label in sorted({part.label for part in parts})}
-    return Scene(
-        spec.scene_id, rgb, depth, k, labels, label_names, gravity / np.linalg.norm(gravity), metadata
-    )
+    return _room_scene(spec, generator, k, rgb, depth, hits)

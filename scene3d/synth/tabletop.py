@@ -47,9 +47,9 @@ from scene3d.synth.rooms import (
     Part,
     RoomSpec,
     build_raycaster,
-    camera_to_world,
     cast,
     render_room,
+    world_from_camera,
 )
 from scene3d.writers.dataset import (
     DatasetSpec,
@@ -188,14 +188,6 @@ def tabletop_view(
         moved = dataclasses.replace(spec, scene_id=scene_id, camera=pose, seed=int(rng.integers(2**31)))
         return TabletopView(moved, rect, target)
     raise ValueError(f"no tabletop camera found in {spec.scene_id} after {params.tries} tries")
-
-
-def world_from_camera(pose: CameraPose) -> np.ndarray:
-    """4x4 world-from-camera transform (OpenCV camera axes) of a CameraPose."""
-    transform = np.eye(4)
-    transform[:3, :3] = camera_to_world(pose)
-    transform[:3, 3] = pose.position
-    return transform
 
 
 @dataclass(frozen=True, eq=False)

@@ -8,6 +8,7 @@ import numpy as np
 from scene3d.camera import Intrinsics
 from scene3d.pipeline import SceneGeometry
 from scene3d.scene import Scene
+from scene3d.writers.preview import FONT, outlined_text
 
 PALETTE = [
     (230, 25, 75),
@@ -73,7 +74,7 @@ def _gravity_arrow(k: Intrinsics, start_m: np.ndarray, down: np.ndarray, length_
     return tuple(np.round(tail).astype(int)), tuple(np.round(head).astype(int))
 
 
-LABEL_FONT, LABEL_SCALE = cv2.FONT_HERSHEY_SIMPLEX, 0.45
+LABEL_FONT, LABEL_SCALE = FONT, 0.45
 
 
 def _label_box(
@@ -100,20 +101,9 @@ def _label_box(
     return int(np.clip(centre[0] - width // 2, 0, max(image_w - width, 0))), 0, width, height
 
 
-def _outlined_text(
-    canvas: np.ndarray, text: str, origin: tuple[int, int], scale: float, colour: tuple
-) -> None:
-    """``text`` in ``colour`` with a black outline: the outline is the same thin text drawn a pixel
-    off in every direction (a thicker stroke would advance each glyph further and drift apart)."""
-    x, y = origin
-    for dx, dy in ((-1, -1), (0, -1), (1, -1), (-1, 0), (1, 0), (-1, 1), (0, 1), (1, 1)):
-        cv2.putText(canvas, text, (x + dx, y + dy), LABEL_FONT, scale, (0, 0, 0), 1, cv2.LINE_AA)
-    cv2.putText(canvas, text, origin, LABEL_FONT, scale, colour, 1, cv2.LINE_AA)
-
-
 def _put_label(canvas: np.ndarray, text: str, box: tuple[int, int, int, int], colour: tuple) -> None:
     x, y, _, height = box
-    _outlined_text(canvas, text, (x + 1, y + height - 4), LABEL_SCALE, colour)
+    outlined_text(canvas, text, (x + 1, y + height - 4), LABEL_SCALE, colour)
 
 
 def draw_planes(scene: Scene, geometry: SceneGeometry) -> np.ndarray:
@@ -143,6 +133,6 @@ def draw_planes(scene: Scene, geometry: SceneGeometry) -> np.ndarray:
         anchor = geometry.surfaces[0].origin_m - 0.4 * geometry.gravity.down
         tail, head = _gravity_arrow(scene.intrinsics, anchor, geometry.gravity.down, 0.3)
         cv2.arrowedLine(canvas, tail, head, (255, 255, 0), 3, cv2.LINE_AA, tipLength=0.25)
-        _outlined_text(canvas, "g", (head[0] + 6, head[1]), 0.7, (255, 255, 0))
-    _outlined_text(canvas, source, (8, 20), 0.55, (255, 255, 0))
+        outlined_text(canvas, "g", (head[0] + 6, head[1]), 0.7, (255, 255, 0))
+    outlined_text(canvas, source, (8, 20), 0.55, (255, 255, 0))
     return canvas

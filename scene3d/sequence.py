@@ -1,0 +1,650 @@
+"""Objects inserted consistently across an RGB-D video: one world, many frames, tracks.
+
+A :class:`Sequence` is frames (each read when needed) with one world-from-camera pose each
+(4x4, metres, OpenCV camera axes), from a trajectory or from Open3D's RGB-D odometry. Then:
+
+1. :func:`analyse_sequence`: the world's "up" is the confidence-weighted mean of the keyframes'
+   gravity (known, or estimated from their planes), each turned into the world by its pose;
+   every keyframe's support surfaces are found under that one "up", turned into the world and
+   merged by height, so a surface seen in any keyframe can carry an object. A world surface
+   keeps the union of its outlines in its plane's coordinates, its kind (floor or furniture)
+   and label by the keyframes' majority.
+2. :func:`place_in_world`: objects are stood once, in world coordinates, on the target world
+   surfaces with the rules of single frames: the footprint on a seen outline, no scene point
+   (of any keyframe) above it up to the object's height, no other object's cylinder met, a
+   stable resting pose (upright or lying), seen within the plane-fitting range from some frame.
+3. :func:`frame_composite`: every frame renders the objects from its pose, z-tested against its
+   own depth with the hole policy; appearance is fixed per sequence (each object's colour gains
+   measured once, on the keyframe that shows it best; the background's blur and noise level and
+   the depth sensor measured on the first keyframe), and the contact shadows fall on the world
+   surface. Annotations carry the object's number as ``track_id`` in every frame; an object out
+   of view or hidden has none in that frame.
+4. Drift: in every frame, the distance of each object's base from the frame's own readings of
+   the surface around it (:func:`base_residuals_m`): with odometry the world slides under the
+   objects, and this says by how much. :func:`pose_disagreement_m` measures how far each frame's
+   readings land from the previous frame's through the poses; a sequence beyond a limit is refused.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from typing import Protocol
+
+import cv2
+import numpy as np
+import open3d as o3d
+import shapely
+from shapely.geometry import Polygon
+
+from scene3d.appearance import SensorProfile, ShadowParams, colour_gains, sensor_profile, shadow_factors
+from scene3d.compose import Blender, FeatherBlender, occlusion_reference
+from scene3d.composite import Composite
+from scene3d.errors import InputError
+from scene3d.geometry import (
+    Gravity,
+    PlaneParams,
+    SupportSurface,
+    estimate_gravity,
+    extract_planes,
+    placement_surfaces,
+    plane_frame,
+    refine_gravity,
+    scene_cloud,
+    support_surfaces,
+)
+from scene3d.objects import ObjectAsset
+from scene3d.pipeline import (
+    CompositeParams,
+    RenderedObject,
+    ScenePreparation,
+    compose_objects,
+    footprint_outline,
+    render_object,
+    visible_instance_map,
+)
+from scene3d.placement import Placement, choose_rest, disc_points
+from scene3d.render import Lighting, Renderer
+from scene3d.scene import Scene
+from scene3d.sensor import DepthSensor, depth_noise_sigma_m, measure_depth_sensor
+
+
+class Frame(Protocol):
+    """A frame of a sequence: its id, and how to read it."""
+
+    @property
+    def frame_id(self) -> str: ...
+
+    def load(self) -> Scene: ...
+
+
+@dataclass(frozen=True, eq=False)
+class FrameInMemory:
+    """A frame already read (synthetic sequences, tests)."""
+
+    scene: Scene
+
+    @property
+    def frame_id(self) -> str:
+        return self.scene.scene_id
+
+    def load(self) -> Scene:
+        return self.scene
+
+
+@dataclass(frozen=True, eq=False)
+class Sequence:
+    """An RGB-D video.
+
+    Attributes:
+        sequence_id: its name, used as the scene id of every frame's composite.
+        frames: the frames, each read by its ``load()``.
+        poses: world-from-camera transforms (N, 4, 4), metres; the world is the first frame's
+            camera when the poses come from odometry.
+        pose_source: where the poses come from ("odometry" when they were estimated here).
+    """
+
+    sequence_id: str
+    frames: tuple[Frame, ...]
+    poses: np.ndarray
+    pose_source: str
+
+
+def _rgbd(scene: Scene, max_depth_m: float) -> o3d.geometry.RGBDImage:
+    colour = o3d.geometry.Image(np.ascontiguousarray(scene.rgb))
+    depth = o3d.geometry.Image(np.ascontiguousarray(scene.depth_m))
+    return o3d.geometry.RGBDImage.create_from_color_and_depth(
+        colour, depth, depth_scale=1.0, depth_trunc=max_depth_m, convert_rgb_to_intensity=True
+    )
+
+
+def odometry_poses(frames: list, max_depth_m: float = 4.0) -> np.ndarray:
+    """World-from-camera poses (N, 4, 4) chained from Open3D's RGB-D odometry (hybrid
+    photometric and geometric terms) between consecutive frames; the world is frame 0's camera.
+    InputError naming the frame where odometry fails."""
+    poses = [np.eye(4)]
+    previous = frames[0].load()
+    k = previous.intrinsics
+    camera = o3d.camera.PinholeCameraIntrinsic(k.width, k.height, k.fx, k.fy, k.cx, k.cy)
+    option = o3d.pipelines.odometry.OdometryOption()
+    jacobian = o3d.pipelines.odometry.RGBDOdometryJacobianFromHybridTerm()
+    for frame in frames[1:]:
+        scene = frame.load()
+        ok, moving, _ = o3d.pipelines.odometry.compute_rgbd_odometry(
+            _rgbd(scene, max_depth_m), _rgbd(previous, max_depth_m), camera, np.eye(4), jacobian, option
+        )
+        if not ok:
+            raise InputError(
+                frame.frame_id, "RGB-D odometry found no motion to the frame before; give a trajectory"
+            )
+        poses.append(poses[-1] @ np.asarray(moving))
+        previous = scene
+    return np.array(poses)
+
+
+def pose_disagreement_m(
+    previous: Scene, current: Scene, previous_pose: np.ndarray, current_pose: np.ndarray
+) -> float:
+    """The median distance (metres, along the view ray) between ``current``'s readings carried
+    into ``previous``'s camera by the poses and ``previous``'s readings there (pixels seen by
+    both and closer than 0.2 m, so occlusions do not count); inf if they share no pixel."""
+    k = current.intrinsics
+    points = k.backproject(current.depth_m.astype(np.float64))[current.valid_depth]
+    moved = points @ (np.linalg.inv(previous_pose) @ current_pose)[:3, :3].T
+    moved += (np.linalg.inv(previous_pose) @ current_pose)[:3, 3]
+    ahead = moved[:, 2] > 0.1
+    uv = np.round(k.project(moved[ahead])).astype(int)
+    inside = (uv[:, 0] >= 0) & (uv[:, 0] < k.width) & (uv[:, 1] >= 0) & (uv[:, 1] < k.height)
+    seen = previous.depth_m[uv[inside, 1], uv[inside, 0]]
+    difference = np.abs(seen - moved[ahead][inside, 2])[seen > 0]
+    close = difference[difference < 0.2]
+    return float(np.median(close)) if close.size else float("inf")
+
+
+@dataclass(frozen=True, eq=False)
+class WorldSurface:
+    """A level support surface in the world frame.
+
+    Attributes:
+        normal: unit up (3,), world; ``normal . x + offset_m`` is the height above the surface.
+        offset_m: the plane's offset.
+        origin_m, axis_u, axis_v: the plane's coordinates: origin (3,) and in-plane axes (3,).
+        outline: the union of what the keyframes saw of it, in plane coordinates (metres).
+        kind: "floor" or "elevated", by the keyframes' majority; label: the majority label.
+        height_above_floor_m: above the world's floor, where the floor is known.
+        frames: the keyframes it was seen in.
+    """
+
+    normal: np.ndarray
+    offset_m: float
+    origin_m: np.ndarray
+    axis_u: np.ndarray
+    axis_v: np.ndarray
+    outline: shapely.Geometry
+    kind: str
+    label: str | None
+    height_above_floor_m: float | None
+    frames: tuple[int, ...]
+
+    def to_plane_uv(self, points_m: np.ndarray) -> np.ndarray:
+        rel = points_m - self.origin_m
+        return np.stack([rel @ self.axis_u, rel @ self.axis_v], axis=-1)
+
+    def from_plane_uv(self, uv_m: np.ndarray) -> np.ndarray:
+        uv_m = np.asarray(uv_m, dtype=np.float64)
+        return self.origin_m + uv_m[..., :1] * self.axis_u + uv_m[..., 1:2] * self.axis_v
+
+    def height_m(self, points_m: np.ndarray) -> np.ndarray:
+        return points_m @ self.normal + self.offset_m
+
+
+@dataclass(frozen=True, eq=False)
+class SequenceWorld:
+    """What the keyframes show of the world: its up (3,), its support surfaces, those objects
+    go on, the keyframes' readings (M, 3) in world metres (every 4th pixel), the keyframe
+    indices, and the gravity each keyframe had (known or estimated)."""
+
+    up: np.ndarray
+    surfaces: tuple[WorldSurface, ...]
+    targets: tuple[WorldSurface, ...]
+    points_m: np.ndarray
+    keyframes: tuple[int, ...]
+    frame_gravity: tuple[Gravity, ...]
+
+
+def _to_world(pose: np.ndarray, points_m: np.ndarray) -> np.ndarray:
+    return points_m @ pose[:3, :3].T + pose[:3, 3]
+
+
+def analyse_sequence(
+    sequence: Sequence, keyframe_step: int = 5, params: PlaneParams = PlaneParams()
+) -> SequenceWorld:
+    """The world the keyframes (every ``keyframe_step``-th frame and the last) show (see the
+    module docstring); InputError if no surface can carry objects."""
+    count = len(sequence.frames)
+    keyframes = tuple(sorted({*range(0, count, keyframe_step), count - 1}))
+    scenes = {i: sequence.frames[i].load() for i in keyframes}
+    clouds = {i: scene_cloud(scenes[i]) for i in keyframes}
+    gravities = []
+    for i in keyframes:
+        planes = [] if scenes[i].gravity is not None else extract_planes(clouds[i], params)
+        gravities.append(refine_gravity(clouds[i], estimate_gravity(scenes[i], planes, params), params))
+    weights = np.array([g.confidence for g in gravities])
+    downs = np.array([sequence.poses[i][:3, :3] @ g.down for i, g in zip(keyframes, gravities, strict=True)])
+    if weights.sum() <= 0:
+        raise InputError(sequence.sequence_id, "gravity could not be estimated in any keyframe; give gravity")
+    down = (weights[:, None] * downs).sum(axis=0)
+    up = -down / np.linalg.norm(down)
+    pieces: list[tuple[int, float, Polygon, str, str | None]] = []
+    points = []
+    for i in keyframes:
+        pose = sequence.poses[i]
+        camera_down = pose[:3, :3].T @ -up
+        gravity = Gravity(camera_down, "the sequence's", 1.0)
+        for surface in support_surfaces(scenes[i], clouds[i], gravity, params):
+            pieces.append((i, *_world_piece(surface, pose, up), surface.kind, surface.label))
+        sparse = clouds[i].points_m[::4, ::4][clouds[i].usable[::4, ::4]]
+        points.append(_to_world(pose, sparse[sparse[:, 2] <= params.max_depth_m]))
+    surfaces = _merge_by_height(pieces, up, params)
+    targets = _world_targets(surfaces, params)
+    if not targets:
+        raise InputError(sequence.sequence_id, "no support surface in any keyframe")
+    return SequenceWorld(
+        up, tuple(surfaces), tuple(targets), np.concatenate(points), keyframes, tuple(gravities)
+    )
+
+
+def _world_piece(surface: SupportSurface, pose: np.ndarray, up: np.ndarray) -> tuple[float, Polygon]:
+    """A keyframe surface's height along the world's up and its outline in the world plane's
+    coordinates (origin under the world origin, axes from the up)."""
+    outline_world = _to_world(pose, surface.from_plane_uv(surface.polygon_uv_m))
+    holes_world = [_to_world(pose, surface.from_plane_uv(h)) for h in surface.holes_uv_m]
+    height = float(np.median(outline_world @ up))
+    axis_u, axis_v = plane_frame(up)
+    polygon = Polygon(
+        np.stack([outline_world @ axis_u, outline_world @ axis_v], axis=1),
+        [np.stack([h @ axis_u, h @ axis_v], axis=1) for h in holes_world],
+    )
+    return height, polygon.buffer(0)
+
+
+def _merge_by_height(
+    pieces: list[tuple[int, float, Polygon, str, str | None]], up: np.ndarray, params: PlaneParams
+) -> list[WorldSurface]:
+    """World surfaces: the pieces at one height (within ``merge_distance_m``), their outlines
+    united; kinds and labels by majority."""
+    axis_u, axis_v = plane_frame(up)
+    pieces = sorted(pieces, key=lambda p: p[1])
+    groups: list[list] = []
+    for piece in pieces:
+        if groups and piece[1] - groups[-1][-1][1] <= params.merge_distance_m:
+            groups[-1].append(piece)
+        else:
+            groups.append([piece])
+    surfaces = []
+    for group in groups:
+        height = float(np.median([p[1] for p in group]))
+        kinds = [p[3] for p in group]
+        labels = [p[4] for p in group if p[4] is not None]
+        surfaces.append(
+            WorldSurface(
+                normal=up,
+                offset_m=-height,
+                origin_m=height * up,
+                axis_u=axis_u,
+                axis_v=axis_v,
+                outline=shapely.union_all([p[2] for p in group]),
+                kind=max(set(kinds), key=kinds.count),
+                label=max(set(labels), key=labels.count) if labels else None,
+                height_above_floor_m=None,
+                frames=tuple(sorted({p[0] for p in group})),
+            )
+        )
+    floors = [s for s in surfaces if s.kind == "floor"]
+    if floors:
+        floor = min(-s.offset_m for s in floors)
+        surfaces = [replace(s, height_above_floor_m=-s.offset_m - floor) for s in surfaces]
+    return surfaces
+
+
+def _world_targets(surfaces: list[WorldSurface], params: PlaneParams) -> list[WorldSurface]:
+    """The world surfaces objects go on, by the rules of scene3d.geometry.placement_surfaces."""
+    stand_ins = [
+        SupportSurface(
+            s.normal,
+            s.offset_m,
+            s.origin_m,
+            s.axis_u,
+            s.axis_v,
+            np.zeros((0, 2)),
+            (),
+            np.zeros((1, 1), bool),
+            float(s.outline.area),
+            s.label,
+            0,
+            s.kind,
+            s.height_above_floor_m,
+        )
+        for s in surfaces
+    ]
+    chosen = {id(s) for s in placement_surfaces(stand_ins, params)}
+    return [s for s, stand_in in zip(surfaces, stand_ins, strict=True) if id(stand_in) in chosen]
+
+
+@dataclass(frozen=True, eq=False)
+class WorldObject:
+    """An object standing in the world: its asset, world-from-object transform (4x4), the
+    target surface it stands on, its base centre in that plane's coordinates, and its
+    footprint radius and height as it rests."""
+
+    asset: ObjectAsset
+    world_from_object: np.ndarray
+    surface_index: int
+    base_uv_m: np.ndarray
+    footprint_radius_m: float
+    height_m: float
+
+
+@dataclass(frozen=True)
+class WorldPlacementParams:
+    """Tuning of placement in the world (distances in metres).
+
+    Attributes:
+        clearance_m: world points higher than this above a surface are obstacles.
+        margin_m: gap kept between footprints and around obstacles.
+        upright_probability: a mesh stands upright with this probability, else lies.
+        max_depth_m: an object must stand within this distance of the camera in some frame.
+        attempts_per_object: positions tried per object.
+    """
+
+    clearance_m: float = 0.02
+    margin_m: float = 0.005
+    upright_probability: float = 0.8
+    max_depth_m: float = 3.5
+    attempts_per_object: int = 300
+
+
+def _draw_in(outline: shapely.Geometry, rng: np.random.Generator) -> np.ndarray:
+    low, high = np.array(outline.bounds[:2]), np.array(outline.bounds[2:])
+    while True:
+        uv = rng.uniform(low, high)
+        if shapely.contains_xy(outline, uv[0], uv[1]):
+            return uv
+
+
+def place_in_world(
+    world: SequenceWorld,
+    sequence: Sequence,
+    assets: list[ObjectAsset],
+    count: int,
+    rng: np.random.Generator,
+    params: WorldPlacementParams = WorldPlacementParams(),
+) -> list[WorldObject]:
+    """Up to ``count`` objects drawn from ``assets`` stood on the world's target surfaces (see
+    the module docstring)."""
+    targets = world.targets
+    areas = np.array([s.outline.area for s in targets])
+    for surface in targets:
+        shapely.prepare(surface.outline)
+    cameras = sequence.poses[:, :3, 3]
+    placed: list[WorldObject] = []
+    for _ in range(count):
+        asset = assets[int(rng.integers(len(assets)))]
+        rest = choose_rest(asset, rng, params.upright_probability)
+        radius = rest.footprint_radius_m + params.margin_m
+        for _ in range(params.attempts_per_object):
+            index = int(rng.choice(len(targets), p=areas / areas.sum()))
+            surface = targets[index]
+            uv = _draw_in(surface.outline, rng)
+            disc = disc_points(uv, radius)
+            if not shapely.contains_xy(surface.outline, disc[:, 0], disc[:, 1]).all():
+                continue
+            base = surface.from_plane_uv(uv)
+            if np.min(np.linalg.norm(cameras - base, axis=1)) > params.max_depth_m:
+                continue
+            heights = surface.height_m(world.points_m)
+            near = np.linalg.norm(surface.to_plane_uv(world.points_m) - uv, axis=1) < radius
+            if np.any(near & (heights > params.clearance_m) & (heights < rest.height_m + params.margin_m)):
+                continue
+            if any(
+                _meets(other, targets, surface, base, radius, rest.height_m, params.margin_m)
+                for other in placed
+            ):
+                continue
+            yaw = float(rng.uniform(0.0, 2.0 * np.pi))
+            x_axis = np.cos(yaw) * surface.axis_u + np.sin(yaw) * surface.axis_v
+            stand = np.eye(4)
+            stand[:3, :3] = np.stack([x_axis, np.cross(surface.normal, x_axis), surface.normal], axis=1)
+            stand[:3, 3] = base
+            placed.append(
+                WorldObject(asset, stand @ rest.transform, index, uv, rest.footprint_radius_m, rest.height_m)
+            )
+            break
+    return placed
+
+
+def _meets(
+    other: WorldObject,
+    targets: tuple[WorldSurface, ...],
+    surface: WorldSurface,
+    base_m: np.ndarray,
+    radius_m: float,
+    height_m: float,
+    margin_m: float,
+) -> bool:
+    """Whether an upright cylinder (``radius_m``, ``height_m``) at ``base_m`` meets ``other``'s."""
+    other_base = targets[other.surface_index].from_plane_uv(other.base_uv_m)
+    rise = float(surface.height_m(other_base))
+    if rise >= height_m + margin_m or rise + other.height_m <= -margin_m:
+        return False
+    across = other_base - base_m
+    across = across - (across @ surface.normal) * surface.normal
+    return bool(np.linalg.norm(across) < radius_m + other.footprint_radius_m + margin_m)
+
+
+def frame_placements(objects: list[WorldObject], camera_from_world: np.ndarray) -> list[Placement]:
+    """The world objects as Placements in one frame's camera (their surface index is the world
+    target's)."""
+    return [
+        Placement(
+            o.asset,
+            camera_from_world @ o.world_from_object,
+            o.surface_index,
+            o.base_uv_m,
+            0.0,
+            o.footprint_radius_m,
+            o.height_m,
+        )
+        for o in objects
+    ]
+
+
+def world_shadow_light(
+    scene: Scene,
+    camera_from_world: np.ndarray,
+    objects: list[WorldObject],
+    targets: tuple[WorldSurface, ...],
+    params: ShadowParams,
+    tolerance_m: float = 0.02,
+) -> np.ndarray:
+    """Light factors (H, W) float32 of the objects' contact shadows on their world surfaces:
+    on the pixels whose reading lies on the surface's plane near the footprint, darkened as in
+    scene3d.appearance.shadow_factors by the distance to the footprint's outline."""
+    k = scene.intrinsics
+    light = np.ones(scene.depth_m.shape, np.float32)
+    if params.strength == 0:
+        return light
+    rays = k.pixel_rays()
+    world_from_camera = np.linalg.inv(camera_from_world)
+    points = _to_world(world_from_camera, rays * scene.depth_m[..., None].astype(np.float64))
+    for item in objects:
+        surface = targets[item.surface_index]
+        vertices = _to_world(item.world_from_object, item.asset.mesh.vertices)
+        uv = surface.to_plane_uv(vertices).astype(np.float32)
+        outline = footprint_outline(cv2.convexHull(uv))
+        falloff = params.falloff_m(item.footprint_radius_m)
+        reach = item.footprint_radius_m + 4 * falloff
+        close = np.abs(surface.height_m(points)) < np.maximum(
+            tolerance_m, 3 * depth_noise_sigma_m(scene.depth_m)
+        )
+        close &= scene.valid_depth
+        plane_uv = surface.to_plane_uv(points[close])
+        nearby = np.linalg.norm(plane_uv - item.base_uv_m, axis=1) < reach
+        near, factor = shadow_factors(plane_uv[nearby], outline, falloff, params.strength)
+        indices = np.flatnonzero(close.ravel())[np.flatnonzero(nearby)[near]]
+        light.ravel()[indices] *= factor
+    return light
+
+
+def shadowed(rgb: np.ndarray, light: np.ndarray) -> np.ndarray:
+    """``rgb`` (H, W, 3) uint8 times the light factors (H, W)."""
+    shaded = light < 1.0
+    result = rgb.copy()
+    result[shaded] = np.clip(np.round(rgb[shaded] * light[shaded, None]), 0, 255).astype(np.uint8)
+    return result
+
+
+@dataclass(frozen=True, eq=False)
+class SequenceLook:
+    """Appearance fixed for the whole sequence: each object's colour gains (or None), the
+    background's blur and noise, the depth sensor, and the keyframe each gain was measured on."""
+
+    gains: tuple[np.ndarray | None, ...]
+    sensor: SensorProfile | None
+    depth_sensor: DepthSensor | None
+    measured_on: tuple[int, ...] = field(default_factory=tuple)
+
+
+def _rendered(
+    scene: Scene, placements: list[Placement], renderer: Renderer, lighting: Lighting
+) -> list[RenderedObject]:
+    return [render_object(scene.intrinsics, p, renderer, lighting) for p in placements]
+
+
+def sequence_look(
+    sequence: Sequence,
+    world: SequenceWorld,
+    objects: list[WorldObject],
+    renderer: Renderer,
+    params: CompositeParams,
+) -> SequenceLook:
+    """The sequence's fixed appearance (see SequenceLook): gains on the keyframe where each
+    object shows the most pixels; the colour and depth sensors on the first keyframe (its
+    depth noise on the readings of the world's target surfaces)."""
+    best_pixels = [0] * len(objects)
+    gains: list[np.ndarray | None] = [None] * len(objects)
+    measured_on = [world.keyframes[0]] * len(objects)
+    for i in world.keyframes:
+        scene = sequence.frames[i].load()
+        camera_from_world = np.linalg.inv(sequence.poses[i])
+        lighting = _lighting(world, sequence.poses[i], params)
+        rendered = _rendered(scene, frame_placements(objects, camera_from_world), renderer, lighting)
+        instances = visible_instance_map(occlusion_reference(scene.depth_m, params.occlusion), rendered)
+        measured = colour_gains(scene.rgb, [r.layer for r in rendered], instances, params.colour_match)
+        for index in range(len(objects)):
+            pixels = int(np.count_nonzero(instances == index + 1))
+            if pixels > best_pixels[index]:
+                best_pixels[index], gains[index], measured_on[index] = pixels, measured[index], i
+    first = sequence.frames[world.keyframes[0]].load()
+    points = _to_world(
+        sequence.poses[world.keyframes[0]], first.intrinsics.backproject(first.depth_m.astype(np.float64))
+    )
+    on_targets = np.zeros(first.depth_m.shape, bool)
+    for surface in world.targets:
+        on_targets |= np.abs(surface.height_m(points)) < 0.02
+    return SequenceLook(
+        tuple(gains),
+        sensor_profile(first.rgb) if params.sensor is not None else None,
+        measure_depth_sensor(first.depth_m, on_targets & first.valid_depth) if params.sensor_depth else None,
+        tuple(measured_on),
+    )
+
+
+def _lighting(world: SequenceWorld, world_from_camera: np.ndarray, params: CompositeParams) -> Lighting:
+    """The key light from above (the world's down in this camera)."""
+    down = world_from_camera[:3, :3].T @ -world.up
+    return Lighting(key_direction=tuple(down), key_intensity=params.lighting_intensity)
+
+
+def frame_composite(
+    sequence: Sequence,
+    index: int,
+    world: SequenceWorld,
+    objects: list[WorldObject],
+    look: SequenceLook,
+    renderer: Renderer,
+    rng: np.random.Generator,
+    params: CompositeParams = CompositeParams(),
+    blender: Blender = FeatherBlender(),
+) -> tuple[Composite, list[float | None]]:
+    """Frame ``index`` with the world's objects in it (see the module docstring), and each
+    object's base residual in it (base_residuals_m)."""
+    scene = sequence.frames[index].load()
+    pose = sequence.poses[index]
+    camera_from_world = np.linalg.inv(pose)
+    lighting = _lighting(world, pose, params)
+    rendered = _rendered(scene, frame_placements(objects, camera_from_world), renderer, lighting)
+    prepared = ScenePreparation(
+        None, occlusion_reference(scene.depth_m, params.occlusion), look.sensor, look.depth_sensor
+    )
+    light = world_shadow_light(scene, camera_from_world, objects, world.targets, params.shadows)
+    composed = compose_objects(
+        scene, rendered, shadowed(scene.rgb, light), prepared, params, blender, rng, list(look.gains)
+    )
+    composite = Composite(
+        sequence.sequence_id,
+        scene.intrinsics,
+        composed.rgb,
+        composed.instances,
+        composed.depth_m,
+        tuple(r.placement for r in rendered),
+        composed.annotations,
+        None,
+    )
+    return composite, base_residuals_m(scene, pose, objects, world.targets)
+
+
+def base_residuals_m(
+    scene: Scene, world_from_camera: np.ndarray, objects: list[WorldObject], targets: tuple[WorldSurface, ...]
+) -> list[float | None]:
+    """Per object, how far (metres) its base lies from this frame's readings of its surface: the
+    median height, above the object's world plane, of the readings in a ring 2-10 cm beyond its
+    footprint (those within the noise tolerance of the plane, max(1.5 cm, 3 sigma(z)): the
+    surface, not things standing on it); None where the frame has fewer than 20 such readings
+    (the base out of view or hidden)."""
+    k = scene.intrinsics
+    depths = scene.depth_m[scene.valid_depth]
+    tolerance = np.maximum(0.015, 3 * depth_noise_sigma_m(depths))
+    points = _to_world(world_from_camera, k.backproject(scene.depth_m.astype(np.float64))[scene.valid_depth])
+    residuals: list[float | None] = []
+    for item in objects:
+        surface = targets[item.surface_index]
+        distance = np.linalg.norm(surface.to_plane_uv(points) - item.base_uv_m, axis=1)
+        heights = surface.height_m(points)
+        ring = (distance > item.footprint_radius_m + 0.02) & (distance < item.footprint_radius_m + 0.10)
+        ring &= np.abs(heights) < tolerance
+        residuals.append(float(np.median(heights[ring])) if np.count_nonzero(ring) >= 20 else None)
+    return residuals
+
+
+def with_poses(frames: list, poses: np.ndarray | None, sequence_id: str, max_disagreement_m: float = 0.05,
+               estimate: Callable[[list], np.ndarray] = odometry_poses) -> Sequence:  # fmt: skip
+    """A Sequence of ``frames`` with ``poses`` (or, without, poses from ``estimate``: RGB-D
+    odometry), refused with InputError where a frame's readings land more than
+    ``max_disagreement_m`` (median) from the frame before's through the poses."""
+    source = "given"
+    if poses is None:
+        poses, source = estimate(frames), "odometry"
+    sequence = Sequence(sequence_id, tuple(frames), np.asarray(poses, np.float64), source)
+    previous = frames[0].load()
+    for index in range(1, len(frames)):
+        scene = frames[index].load()
+        disagreement = pose_disagreement_m(previous, scene, sequence.poses[index - 1], sequence.poses[index])
+        if disagreement > max_disagreement_m:
+            raise InputError(
+                frames[index].frame_id,
+                f"the poses disagree with the depth: its readings land {disagreement * 100:.1f} cm (median) "
+                f"from the previous frame's (limit {max_disagreement_m * 100:.0f} cm); check the trajectory",
+            )
+        previous = scene
+    return sequence

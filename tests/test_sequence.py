@@ -1,0 +1,203 @@
+"""Objects inserted across an RGB-D video: one world, every frame rendered from its pose, tracks."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pycocotools.coco import COCO
+
+from scene3d.camera import Intrinsics
+from scene3d.errors import InputError
+from scene3d.io.catalog import load_objects
+from scene3d.io.sequences import (
+    quaternion_pose,
+    read_log_trajectory,
+    read_sequence,
+    read_tum_groundtruth,
+    write_sequence_folder,
+)
+from scene3d.pipeline import CompositeParams
+from scene3d.sequence import (
+    FrameInMemory,
+    Sequence,
+    WorldObject,
+    analyse_sequence,
+    frame_composite,
+    odometry_poses,
+    place_in_world,
+    sequence_look,
+    with_poses,
+)
+from scene3d.sequence_job import SequenceConfig, pose_errors, run_sequence
+from scene3d.synth.demo_rooms import kitchen_spec
+from scene3d.synth.rooms import OBJECT, CameraPose, Part, build_raycaster, camera_path, cast
+from scene3d.synth.video import room_video
+
+HALF_NYU = Intrinsics(259.43, 259.735, 162.79, 126.87, 320, 240)
+PATH = camera_path(
+    CameraPose((1.15, 0.45, 1.45), 28.0, 14.0, 0.0), CameraPose((2.45, 0.45, 1.45), 28.0, -14.0, 0.0), 30
+)
+BEHIND_THE_JAR = (1.58, 1.84)  # the kitchen island's jar stands at (1.6, 1.67): a can behind it
+
+
+@pytest.fixture(scope="module")
+def kitchen_video() -> tuple[list, np.ndarray]:
+    return room_video(kitchen_spec(), PATH, HALF_NYU, sensor=False)
+
+
+def test_trajectory_files_are_read_as_distributed(tmp_path: Path) -> None:
+    pose = quaternion_pose([1.0, 2.0, 3.0, 0.0, 0.0, np.sin(np.pi / 8), np.cos(np.pi / 8)])
+    np.testing.assert_allclose(
+        pose[:3, :3] @ [1.0, 0.0, 0.0], [np.cos(np.pi / 4), np.sin(np.pi / 4), 0.0], atol=1e-12
+    )
+    (tmp_path / "groundtruth.txt").write_text("# timestamp tx ty tz qx qy qz qw\n0.5 1 2 3 0 0 0 1\n")
+    times, poses = read_tum_groundtruth(tmp_path / "groundtruth.txt")
+    assert times.tolist() == [0.5] and poses[0][:3, 3].tolist() == [1.0, 2.0, 3.0]
+    (tmp_path / "bad.log").write_text("0 0 1\n1 0 0 0\n0 1 0 0\n0 0 1 0\n")
+    with pytest.raises(InputError, match="groups of 5 lines"):
+        read_log_trajectory(tmp_path / "bad.log")
+    (tmp_path / "scaled.log").write_text("0 0 1\n2 0 0 0\n0 1 0 0\n0 0 1 0\n0 0 0 1\n")
+    with pytest.raises(InputError, match="not a rotation"):
+        read_log_trajectory(tmp_path / "scaled.log")
+
+
+def test_the_icl_sequence_is_read_with_its_trajectory(realdata) -> None:
+    files = read_sequence(realdata / "sequences" / "icl_livingroom")
+    assert len(files.frames) == 5 and files.poses.shape == (5, 4, 4)
+    assert files.pose_source == "given (trajectory.log)"
+    scene = files.frames[2].load()
+    assert scene.intrinsics.fx == 525.0 and 0.1 < (~scene.valid_depth).mean() < 0.16
+
+
+def test_a_synthetic_walk_keeps_world_poses_tracks_and_ray_cast_masks(kitchen_video) -> None:
+    frames, poses = kitchen_video
+    sequence = Sequence("kitchen_walk", tuple(FrameInMemory(f) for f in frames), poses, "ground truth")
+    world = analyse_sequence(sequence, keyframe_step=6)
+    island = next(i for i, s in enumerate(world.targets) if abs(-s.offset_m - 0.9) < 0.01)
+    assets = load_objects(["soda_can_0", "mug_1", "bottle_0"])
+    placed = place_in_world(world, sequence, assets, 3, np.random.default_rng(5))
+    surface = world.targets[island]
+    base = np.array([*BEHIND_THE_JAR, 0.9])
+    pose = np.eye(4)
+    pose[:3, 3] = base
+    can = assets[0]
+    hidden = WorldObject(can, pose, island, surface.to_plane_uv(base), can.footprint_radius_m, can.height_m)
+    objects = [*placed, hidden]
+    assert len(objects) == 4
+    params = CompositeParams()
+    from scene3d.render import PyrenderRenderer
+
+    renderer = PyrenderRenderer()
+    try:
+        look = sequence_look(sequence, world, objects, renderer, params)
+        room = kitchen_spec().parts
+        meshes = [o.asset.mesh.copy().apply_transform(o.world_from_object) for o in objects]
+        parts = [
+            *room,
+            *(
+                Part(f"o{i}", OBJECT, "x", m.vertices.astype(np.float32), m.faces.astype(np.uint32))
+                for i, m in enumerate(meshes)
+            ),
+        ]
+        raycaster = build_raycaster(parts)
+        hidden_seen = []
+        for index in range(len(frames)):
+            composite, residuals = frame_composite(
+                sequence, index, world, objects, look, renderer, np.random.default_rng(index), params
+            )
+            directions = HALF_NYU.pixel_rays().reshape(-1, 3) @ poses[index][:3, :3].T
+            first = cast(raycaster, poses[index][:3, 3], directions).part.reshape(240, 320) - len(room)
+            by_track = {a.instance_id: a for a in composite.annotations}
+            for number, item in enumerate(objects, start=1):
+                truth = first == number - 1
+                annotation = by_track.get(number)
+                if annotation is None:
+                    assert truth.sum() <= 3  # absent only where the ray cast sees (next to) nothing of it
+                    continue
+                assert annotation.asset_name == item.asset.name  # the same track, the same object
+                union = (annotation.mask | truth).sum()
+                if union >= 30:
+                    assert (annotation.mask & truth).sum() / union >= 0.99, (index, number)
+                world_pose = poses[index] @ np.vstack(
+                    [np.column_stack([annotation.rotation, annotation.translation_m]), [0, 0, 0, 1]]
+                )
+                np.testing.assert_allclose(world_pose, item.world_from_object, atol=1e-9)
+            hidden_seen.append(len(objects) in by_track and by_track[len(objects)].visib_fract >= 0.1)
+            assert all(r is None or abs(r) < 0.002 for r in residuals), (
+                index,
+                residuals,
+            )  # exact poses: no drift
+        assert any(hidden_seen) and not all(hidden_seen)  # the jar hides the can from part of the walk
+    finally:
+        renderer.close()
+
+
+def test_odometry_poses_are_measured_against_the_path() -> None:
+    frames, poses = room_video(
+        kitchen_spec(), PATH[:10], HALF_NYU, sensor=True
+    )  # the sensor's noise and holes
+    estimated = odometry_poses([FrameInMemory(f) for f in frames])
+    errors = pose_errors(estimated, poses)
+    assert errors["translation_m"][0] == 0.0
+    assert 0.0 < errors["max_translation_m"] < 0.02 and errors["max_rotation_deg"] < 1.0
+
+
+def test_poses_that_disagree_with_the_depth_are_refused(kitchen_video) -> None:
+    frames, poses = kitchen_video
+    swapped = poses[[0, 20, 2]]
+    with pytest.raises(InputError, match="the poses disagree with the depth"):
+        with_poses([FrameInMemory(f) for f in frames[:3]], swapped, "walk")
+
+
+def files_digest(folder: Path) -> dict[str, str]:
+    return {
+        str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(folder.rglob("*"))
+        if p.is_file()
+    }
+
+
+def test_a_sequence_folder_gives_the_same_bytes_with_one_and_two_workers(
+    kitchen_video, tmp_path: Path
+) -> None:
+    frames, poses = kitchen_video
+    write_sequence_folder("kitchen_walk", frames[:8], poses[:8], tmp_path / "walk")
+    config = SequenceConfig(str(tmp_path / "walk"), assets=("soda_can", "mug"), per_image=3, keyframe_step=4)
+    one = run_sequence(config, tmp_path / "one", workers=1)
+    two = run_sequence(config, tmp_path / "two", workers=2)
+    assert one == two and files_digest(tmp_path / "one") == files_digest(tmp_path / "two")
+    coco = COCO(str(tmp_path / "one" / "coco.json"))
+    assert len(coco.getImgIds()) == 8 and coco.dataset["videos"][0]["length"] == 8
+    tracks = {a["track_id"] for a in coco.dataset["annotations"]}
+    assert tracks == {t["id"] for t in coco.dataset["tracks"]} and len(tracks) == one["objects_placed"]
+    mot = (tmp_path / "one" / "mot" / "gt.txt").read_text().splitlines()
+    assert len(mot) == len(coco.dataset["annotations"])
+    assert (tmp_path / "one" / "preview.mp4").stat().st_size > 1000
+    scene_camera = json.loads(
+        (tmp_path / "one" / "bop" / "train" / "000000" / "scene_camera.json").read_text()
+    )
+    assert set(scene_camera["3"]) == {"cam_K", "depth_scale", "cam_R_w2c", "cam_t_w2c"}
+
+
+def test_objects_on_the_real_icl_floor_stay_on_it_in_every_frame(realdata, tmp_path: Path) -> None:
+    config = SequenceConfig(str(realdata / "sequences" / "icl_livingroom"), assets=("soda_can", "mug", "bottle"),
+                            per_image=4, keyframe_step=2, previews=False)  # fmt: skip
+    summary = run_sequence(config, tmp_path / "icl")
+    assert summary["frames"] == 5 and summary["objects_placed"] == 4
+    drift = json.loads((tmp_path / "icl" / "drift.json").read_text())
+    measured = [v for frame in drift["base_residual_m"] for v in frame if v is not None]
+    assert len(measured) >= 15 and max(abs(v) for v in measured) < 0.01  # within 1 cm of each frame's floor
+    # the projections move with the camera as the poses say
+    coco = json.loads((tmp_path / "icl" / "coco.json").read_text())
+    files = read_sequence(realdata / "sequences" / "icl_livingroom")
+    k = files.frames[0].load().intrinsics
+    for annotation in coco["annotations"]:
+        t_world = files.poses[annotation["image_id"]] @ np.append(annotation["pose"]["t_m"], 1.0)
+        camera = np.linalg.inv(files.poses[annotation["image_id"]]) @ t_world
+        u, v = k.project(camera[None, :3])[0]
+        x, y, w, h = annotation["amodal_bbox"]
+        assert x - 1 <= u <= x + w and y <= v <= y + h + 2  # the base centre projects into the object's box
