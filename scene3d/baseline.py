@@ -155,14 +155,20 @@ def object_views(
 ) -> tuple[ObjectView, ...]:
     """The training views of an asset; the 2D method pastes one of them, drawn per object.
 
-    A sprite is its own photograph (one view); taken with VIEW_FOCAL_PX, its median depth is
-    the distance at which its real height spans its pixel height. A mesh is rendered upright
-    from every yaw and elevation of ``params`` (see ViewParams) and cropped; a view's median
-    depth is that of its pixels.
+    A sprite is its own photograph (one view; a multi-view sprite each of its photographs, its
+    lowest setting the distance); taken with VIEW_FOCAL_PX, its median depth is the distance at
+    which its real height spans its pixel height. A mesh is rendered upright from every yaw and
+    elevation of ``params`` (see ViewParams) and cropped; a view's median depth is that of its
+    pixels.
     """
     if asset.sprite_rgba is not None:
-        rgba, _ = _crop_to_alpha(asset.sprite_rgba)
-        return (ObjectView(asset, rgba, VIEW_FOCAL_PX * asset.height_m / rgba.shape[0]),)
+        lowest, _ = _crop_to_alpha(asset.sprite_rgba)
+        distance = VIEW_FOCAL_PX * asset.height_m / lowest.shape[0]
+        photographs = [(v.asset, v.elevation_deg, v.azimuth_deg) for v in asset.views] or [(asset, 0.0, 0.0)]
+        return tuple(
+            ObjectView(view, _crop_to_alpha(view.sprite_rgba)[0], distance, VIEW_FOCAL_PX, azimuth, elevation)
+            for view, elevation, azimuth in photographs
+        )
     return tuple(
         _rendered_view(asset, renderer, params.distance_m, 360.0 * turn / params.yaws, elevation)
         for elevation in params.elevations_deg

@@ -2,7 +2,12 @@
 
 Object frame: metres, z up, the base resting on z = 0 and centred on the z axis,
 so an upright pose maps the object's z axis to the support surface's normal.
-A sprite is a flat cut-out standing in the x-z plane, its printed side facing -y.
+A sprite is a flat cut-out standing in the x-z plane, its printed side facing -y; a
+sprite photographed from above leans back (about its bottom edge, away from -y) by the
+elevation it was photographed from, so that it faces a camera there. A multi-view sprite
+is several such photographs of one object (BigBird's five cameras at their elevations, its
+turntable's angles): placement draws the view nearest the camera's elevation over the
+object, and never uses the object where no view comes close (see scene3d.placement).
 """
 
 from __future__ import annotations
@@ -56,6 +61,8 @@ class ObjectAsset:
             mesh's projection on z = 0 (used for collision tests).
         height_m: extent along z.
         sprite_rgba: for a sprite, its straight-alpha RGBA crop (H, W, 4) uint8; None for meshes.
+        views: for a multi-view sprite, every photograph of it (this asset being the one from
+            the lowest elevation); empty otherwise.
     """
 
     name: str
@@ -64,6 +71,7 @@ class ObjectAsset:
     footprint_radius_m: float
     height_m: float
     sprite_rgba: np.ndarray | None = None
+    views: tuple[SpriteView, ...] = ()
 
     @classmethod
     def from_mesh(
@@ -135,6 +143,17 @@ def _stable_poses(mesh: trimesh.Trimesh) -> tuple[tuple[np.ndarray, np.ndarray] 
     return None, "it has no inside to rest on (a degenerate hull), so it lies only upright"
 
 
+@dataclass(frozen=True, eq=False)
+class SpriteView:
+    """One photograph of a multi-view sprite: the sprite of it (its card leaning back by the
+    elevation) and where the camera stood, degrees: above the object's base plane, and the
+    turntable's angle."""
+
+    asset: ObjectAsset
+    elevation_deg: float
+    azimuth_deg: float
+
+
 def white_material(texture_rgb: np.ndarray | Image.Image) -> trimesh.visual.material.PBRMaterial:
     """A matte PBR material showing ``texture_rgb`` at full brightness (white base colour)."""
     image = texture_rgb if isinstance(texture_rgb, Image.Image) else Image.fromarray(texture_rgb)
@@ -171,13 +190,21 @@ def _outline_polygons(alpha_mask: np.ndarray, tolerance_px: float) -> list[Polyg
     return [p for p in polygons if isinstance(p, Polygon) and p.area > 1.0]
 
 
-def sprite_asset(name: str, category: str, rgba: np.ndarray, height_m: float) -> ObjectAsset:
+def sprite_asset(
+    name: str,
+    category: str,
+    rgba: np.ndarray,
+    height_m: float,
+    elevation_deg: float = 0.0,
+    metres_per_px: float | None = None,
+) -> ObjectAsset:
     """A sprite: the crop's opaque silhouette (alpha >= 128) as a flat textured mesh.
 
-    The silhouette stands in the x-z plane, its top-to-bottom pixel extent scaled
-    to ``height_m``, base on z = 0, centred on x = 0, printed side facing -y. Its
-    outline follows the mask's pixel edges to within half a crop pixel, so a
-    rendered sprite's mask is its alpha mask.
+    The silhouette stands in the x-z plane, its top-to-bottom pixel extent scaled to
+    ``height_m`` (or each pixel ``metres_per_px``), base on z = 0, centred on x = 0, printed
+    side facing -y, then leaning back about its bottom edge by ``elevation_deg`` (the camera's
+    elevation over the object when it was photographed). Its outline follows the mask's pixel
+    edges to within half a crop pixel, so a rendered sprite's mask is its alpha mask.
     """
     if rgba.ndim != 3 or rgba.shape[2] != 4 or rgba.dtype != np.uint8:
         raise ValueError(f"sprite needs an RGBA uint8 image, got {rgba.dtype} {rgba.shape}")
@@ -196,20 +223,40 @@ def sprite_asset(name: str, category: str, rgba: np.ndarray, height_m: float) ->
     rows, cols = rgba.shape[:2]
     top, bottom = edges_px[:, 1].min(), edges_px[:, 1].max()
     left, right = edges_px[:, 0].min(), edges_px[:, 0].max()
-    scale = height_m / (bottom - top)
+    scale = height_m / (bottom - top) if metres_per_px is None else metres_per_px
+    up_card = (bottom - edges_px[:, 1]) * scale
+    lean = np.radians(elevation_deg)
     vertices = np.stack(
-        [
-            (edges_px[:, 0] - (left + right) / 2) * scale,
-            np.zeros(len(edges_px)),
-            (bottom - edges_px[:, 1]) * scale,
-        ],
+        [(edges_px[:, 0] - (left + right) / 2) * scale, up_card * np.sin(lean), up_card * np.cos(lean)],
         axis=1,
     )
     mesh = trimesh.Trimesh(vertices, faces, process=False)
-    if mesh.face_normals[:, 1].mean() > 0:
+    if mesh.face_normals @ [0.0, -np.cos(lean), np.sin(lean)] @ np.ones(len(faces)) < 0:
         mesh.invert()
     uv = np.stack([edges_px[:, 0] / cols, 1.0 - edges_px[:, 1] / rows], axis=1)
     mesh.visual = trimesh.visual.TextureVisuals(
         uv=uv, material=white_material(np.ascontiguousarray(rgba[..., :3]))
     )
     return ObjectAsset.from_mesh(name, category, mesh, rgba)
+
+
+def multi_view_sprite(
+    name: str, category: str, photographs: list[tuple[np.ndarray, float, float]], height_m: float
+) -> ObjectAsset:
+    """A multi-view sprite of (RGBA crop, elevation, turntable angle in degrees) photographs, all
+    taken from the same distance: the lowest one's pixel height spans ``height_m`` and every
+    view has its pixel size. The asset returned is the lowest view, holding them all."""
+    ordered = sorted(photographs, key=lambda p: (p[1], p[2]))
+    lowest = ordered[0][0][..., 3] >= 128
+    rows = np.flatnonzero(lowest.any(axis=1))
+    if rows.size == 0:
+        raise InputError(name, "sprite alpha mask is empty")
+    metres_per_px = height_m / (rows[-1] - rows[0] + 1)
+    views = tuple(
+        SpriteView(sprite_asset(name, category, rgba, height_m, elevation, metres_per_px), elevation, azimuth)
+        for rgba, elevation, azimuth in ordered
+    )
+    first = views[0].asset
+    return ObjectAsset(
+        first.name, category, first.mesh, first.footprint_radius_m, height_m, first.sprite_rgba, views
+    )

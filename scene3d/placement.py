@@ -37,6 +37,8 @@ class PlacementParams:
         margin_m: extra gap kept between footprints and around obstacles.
         attempts_per_object: candidate positions tried before giving up on an object.
         sprite_yaw_jitter_deg: sprites face the camera, turned by up to this much either way.
+        sprite_elevation_slack_deg: a multi-view sprite is drawn with the photograph taken from
+            the elevation nearest the camera's over it, and not at all if none is this close.
         upright_probability: a mesh stands upright with this probability, else lies in one
             of its other stable poses, drawn by trimesh's probabilities (sprites stand).
         positions: how base centres are drawn. "pixels": uniformly over the surfaces' visible
@@ -56,6 +58,7 @@ class PlacementParams:
     margin_m: float = 0.005
     attempts_per_object: int = 200
     sprite_yaw_jitter_deg: float = 10.0
+    sprite_elevation_slack_deg: float = 15.0
     upright_probability: float = 0.8
     positions: str = "area"
     hidden_support_gap_m: float = 0.02
@@ -359,7 +362,6 @@ def place_asset(
     the object's height (plus margin) above the surface.
     """
     rest = choose_rest(asset, rng, params.upright_probability)
-    radius = rest.footprint_radius_m + params.margin_m
     size_m = max(rest.height_m, 2.0 * rest.footprint_radius_m)
     for _ in range(params.attempts_per_object):
         index, uv = _draw_position(space, rng, params.positions)
@@ -370,27 +372,51 @@ def place_asset(
             refusal = f"farther than {params.max_depth_m:g} m"
         elif space.focal_px * size_m < params.min_projected_px * depth:
             refusal = f"smaller than {params.min_projected_px:g} px"
+        view = asset
+        if refusal is None and asset.views:
+            view, refusal = _sprite_view(asset, surface.from_plane_uv(uv), surface.normal, rng, params)
         if refusal is not None:
             if refusals is not None:
                 refusals[refusal] += 1
             continue
+        standing = (
+            rest if view is asset else RestingPose(np.eye(4), view.footprint_radius_m, view.height_m, 1.0)
+        )
+        reach = standing.footprint_radius_m + params.margin_m
         if asset.is_sprite:
             jitter = np.radians(params.sprite_yaw_jitter_deg)
             yaw = facing_yaw(surface, uv) + float(rng.uniform(-jitter, jitter))
         else:
             yaw = float(rng.uniform(0.0, 2.0 * np.pi))
-        support = space.support(index, disc_points(uv, radius), params.hidden_support_gap_m)
-        if support is None or space.seen_through(index, uv, radius):
+        support = space.support(index, disc_points(uv, reach), params.hidden_support_gap_m)
+        if support is None or space.seen_through(index, uv, reach):
             continue
         # over hidden support nothing is known under a seen point (a box's top): any blocks
-        top = rest.height_m + params.margin_m if support == "seen" else np.inf
-        if space.obstacles[index].blocks(uv, radius, top):
+        top = standing.height_m + params.margin_m if support == "seen" else np.inf
+        if space.obstacles[index].blocks(uv, reach, top):
             continue
         base = surface.from_plane_uv(uv)
         if any(
-            _collides(space, other, surface, base, radius, rest.height_m, params.margin_m) for other in placed
+            _collides(space, other, surface, base, reach, standing.height_m, params.margin_m)
+            for other in placed
         ):
             continue
-        pose = upright_pose(surface, uv, yaw) @ rest.transform
-        return Placement(asset, pose, index, uv, yaw, rest.footprint_radius_m, rest.height_m)
+        pose = upright_pose(surface, uv, yaw) @ standing.transform
+        return Placement(view, pose, index, uv, yaw, standing.footprint_radius_m, standing.height_m)
     return None
+
+
+def _sprite_view(
+    asset: ObjectAsset, base_m: np.ndarray, up: np.ndarray, rng: np.random.Generator, params: PlacementParams
+) -> tuple[ObjectAsset, str | None]:
+    """The view of a multi-view sprite a camera at the origin sees of it standing at ``base_m``:
+    one of those photographed from the elevation nearest the camera's over the object's centre
+    (drawn among them), and why not if no view lies within ``sprite_elevation_slack_deg``."""
+    centre = base_m + 0.5 * asset.height_m * up
+    towards = -centre / np.linalg.norm(centre)
+    elevation = float(np.degrees(np.arcsin(np.clip(towards @ up, -1.0, 1.0))))
+    gaps = np.array([abs(v.elevation_deg - elevation) for v in asset.views])
+    if gaps.min() > params.sprite_elevation_slack_deg:
+        return asset, "seen from an elevation none of its views covers"
+    nearest = np.flatnonzero(gaps <= gaps.min() + 1e-9)
+    return asset.views[int(nearest[rng.integers(len(nearest))])].asset, None
