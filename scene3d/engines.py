@@ -7,9 +7,10 @@ so a worker never leaves a file behind. A worker that dies (killed, out of memor
 replaced and its unfinished tasks run again, up to ``retries`` times. Results arrive in
 any order, so a task's result must depend on the task alone.
 
-Stopping: local worker processes ignore SIGINT, SIGTERM and SIGHUP (a terminal, ``timeout``
-or a batch system may send them to the whole process group); the caller, which handles
-them, kills its workers. A worker also dies with the caller if that is killed outright
+Stopping: the caller handles SIGINT, SIGTERM and SIGHUP and kills its workers. Local
+workers ignore SIGINT (a terminal's Ctrl-C reaches the whole process group, and would make
+each print a traceback); SIGTERM and SIGHUP end a worker as any process (the pool itself
+stops workers with SIGTERM). A worker also dies with the caller if that is killed outright
 (Linux's parent-death signal; a watchdog thread elsewhere), so none outlives its job.
 
 Ray is imported only by :class:`RayEngine` (the ``ray`` extra); the local engines need
@@ -95,9 +96,9 @@ def _die_with_parent(parent: int) -> None:
 
 
 def _worker_setup(parent: int, initializer: Callable, initargs: tuple) -> None:
-    """A local worker process's start: ignore STOP_SIGNALS, die with ``parent``, then set up."""
-    for signum in STOP_SIGNALS:
-        signal.signal(signum, signal.SIG_IGN)
+    """A local worker process's start (with STOP_SIGNALS blocked, see ProcessEngine._start):
+    ignore SIGINT, take the other signals again, die with ``parent``, then set up."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
     _die_with_parent(parent)
     initializer(*initargs)
@@ -128,8 +129,9 @@ class ProcessEngine(_NumberedEngine):
 
     def _start(self) -> concurrent.futures.ProcessPoolExecutor:
         # processes started with the stop signals blocked keep them so: a worker until
-        # _worker_setup ignores them, multiprocessing's resource tracker (started by the
-        # pool) for good, so that neither dies of a signal sent to the whole process group
+        # _worker_setup (no Ctrl-C traceback in its first moments), multiprocessing's
+        # resource tracker (started by the pool) for good, so that a SIGHUP sent to the
+        # whole process group does not kill it (it ignores SIGINT and SIGTERM itself)
         with stop_signals_blocked():
             return concurrent.futures.ProcessPoolExecutor(
                 self.workers,
@@ -177,7 +179,7 @@ class ProcessEngine(_NumberedEngine):
         self.pool = self._start()
 
     def close(self, abort: bool = False) -> None:
-        if abort:  # workers ignore SIGTERM, and hold nothing worth a clean exit
+        if abort:  # workers hold nothing worth a clean exit
             for process in list((getattr(self.pool, "_processes", None) or {}).values()):
                 process.kill()
         self.pool.shutdown(wait=True, cancel_futures=abort)
