@@ -300,7 +300,7 @@ def test_sigterm_during_place_leaves_no_staging_folder(tmp_path: Path) -> None:
     assert wait_until(staged, 180), "place must have started writing"
     os.kill(process.pid, signal.SIGTERM)
     _, err = process.communicate(timeout=60)
-    assert process.returncode == 143
+    assert process.returncode == 143, err
     assert err.splitlines() == ["scene3d: interrupted by SIGTERM"]
     assert list(tmp_path.iterdir()) == []
 
