@@ -52,6 +52,7 @@ from scene3d.pipeline import analyse_scene
 from scene3d.placement import POSITIONS
 from scene3d.render import PyrenderRenderer
 from scene3d.scene import Scene
+from scene3d.sequence_job import SequenceConfig, run_sequence
 from scene3d.writers.dataset import FORMATS
 from scene3d.writers.planes import draw_planes, planes_summary
 
@@ -414,9 +415,63 @@ def _parser() -> argparse.ArgumentParser:
     _add_compare(commands)
     _add_train(commands)
     _add_planes(commands)
+    _add_sequence(commands)
     _add_scenes(commands)
     _add_objects(commands)
     return parser
+
+
+def _add_sequence(commands) -> None:
+    defaults = SequenceConfig(sequence="-")
+    sequence = commands.add_parser(
+        "sequence",
+        help="insert objects into an RGB-D video: one world, every frame, tracks (docs/sequences.md)",
+    )
+    sequence.add_argument(
+        "--scene", required=True, type=_path, help="a TUM, Redwood/ICL or scene3d sequence folder"
+    )
+    sequence.add_argument(
+        "--out", required=True, type=_path, help="output folder (must not exist, or be empty)"
+    )
+    sequence.add_argument(
+        "--trajectory",
+        type=_path,
+        help="poses replacing the sequence's own: a .log (Redwood/ICL) or a TUM groundtruth.txt",
+    )
+    sequence.add_argument(
+        "--odometry",
+        action="store_true",
+        help="estimate the poses by RGB-D odometry even where the sequence has some",
+    )
+    sequence.add_argument(
+        "--assets",
+        default=",".join(defaults.assets),
+        help="comma-separated object names (default %(default)s)",
+    )
+    sequence.add_argument(
+        "--per-image",
+        type=_positive_int,
+        default=defaults.per_image,
+        help="objects placed in the world (default %(default)s)",
+    )
+    sequence.add_argument("--seed", type=_seed, default=defaults.seed, help="random seed (default 0)")
+    sequence.add_argument(
+        "--keyframe-step", type=_positive_int, default=defaults.keyframe_step,
+        help="every this-many-th frame is analysed for surfaces (default %(default)s)",
+    )  # fmt: skip
+    sequence.add_argument(
+        "--camera", choices=sorted(TUM_INTRINSICS), default=defaults.camera,
+        help="intrinsics of sequences without their own (TUM's sensors; default the PrimeSense one)",
+    )  # fmt: skip
+    sequence.add_argument(
+        "--max-pose-disagreement", type=float, default=defaults.max_pose_disagreement_m,
+        help="refuse poses under which consecutive frames' readings land this many metres apart (median)",
+    )  # fmt: skip
+    sequence.add_argument("--workers", type=_positive_int, default=1, help="worker processes (default 1)")
+    sequence.add_argument(
+        "--no-previews", action="store_false", dest="previews", help="no track pictures or video"
+    )
+    sequence.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
 
 
 def _split(text: str) -> list[str]:
@@ -491,6 +546,42 @@ def _place(args: argparse.Namespace) -> int:
             _comparison(config, variants, staging / "compare", args.data_dir)
     if args.compare:
         print(f"comparison with the 2D baseline: {args.out / 'compare' / 'report.html'}")
+    return 0
+
+
+def _sequence(args: argparse.Namespace) -> int:
+    config = SequenceConfig(
+        sequence=str(args.scene),
+        trajectory=None if args.trajectory is None else str(args.trajectory),
+        assets=tuple(_split(args.assets)),
+        per_image=args.per_image,
+        seed=args.seed,
+        keyframe_step=args.keyframe_step,
+        odometry=args.odometry,
+        max_pose_disagreement_m=args.max_pose_disagreement,
+        camera=args.camera,
+        previews=args.previews,
+    )
+    check_apart(args.out, [args.scene, *([args.trajectory] if args.trajectory else [])])
+    summary = run_sequence(config, args.out, args.workers, args.data_dir, args.overwrite)
+    residual = summary["base_residual_m"]["max"]
+    drift = (
+        "no base in view"
+        if residual is None
+        else f"bases within {residual * 100:.1f} cm of each frame's surface"
+    )
+    print(
+        f"wrote {summary['frames']} frame(s) of {summary['sequence']} to {args.out}: "
+        f"{summary['objects_placed']} object(s) in {len(summary['tracks'])} track(s), "
+        f"{summary['annotations']} annotations; poses "
+        f"{summary['pose_source']}; {drift}"
+    )
+    error = summary.get("pose_error_against_the_trajectory")
+    if error is not None:
+        print(
+            f"odometry against the trajectory: up to {error['max_translation_m'] * 100:.1f} cm and "
+            f"{error['max_rotation_deg']:.2f} degrees"
+        )
     return 0
 
 
@@ -771,6 +862,7 @@ def _run(args: argparse.Namespace) -> int:
         "evaluate": _evaluate,
         "experiment": _experiment,
         "planes": _planes,
+        "sequence": _sequence,
         "scenes": _scenes,
         "import": _import,
         "objects": _objects,

@@ -184,8 +184,10 @@ def test_a_sequence_folder_gives_the_same_bytes_with_one_and_two_workers(
 
 
 def test_objects_on_the_real_icl_floor_stay_on_it_in_every_frame(realdata, tmp_path: Path) -> None:
-    config = SequenceConfig(str(realdata / "sequences" / "icl_livingroom"), assets=("soda_can", "mug", "bottle"),
-                            per_image=4, keyframe_step=2, previews=False)  # fmt: skip
+    folder = str(realdata / "sequences" / "icl_livingroom")
+    config = SequenceConfig(
+        folder, assets=("soda_can", "mug", "bottle"), per_image=4, keyframe_step=2, previews=False
+    )
     summary = run_sequence(config, tmp_path / "icl")
     assert summary["frames"] == 5 and summary["objects_placed"] == 4
     drift = json.loads((tmp_path / "icl" / "drift.json").read_text())
@@ -201,3 +203,33 @@ def test_objects_on_the_real_icl_floor_stay_on_it_in_every_frame(realdata, tmp_p
         u, v = k.project(camera[None, :3])[0]
         x, y, w, h = annotation["amodal_bbox"]
         assert x - 1 <= u <= x + w and y <= v <= y + h + 2  # the base centre projects into the object's box
+
+
+def test_the_sequence_command_with_odometry_reports_drift_and_pose_error(
+    realdata, tmp_path: Path, capsys
+) -> None:
+    from tests_support import run_cli
+
+    folder = realdata / "sequences" / "icl_livingroom"
+    options = [
+        "--assets",
+        "soda_can",
+        "--per-image",
+        "2",
+        "--keyframe-step",
+        "2",
+        "--odometry",
+        "--no-previews",
+    ]
+    code, printed, _ = run_cli(
+        capsys, "sequence", "--scene", str(folder), "--out", str(tmp_path / "odo"), *options
+    )
+    assert code == 0 and "poses odometry" in printed and "odometry against the trajectory" in printed
+    summary = json.loads((tmp_path / "odo" / "summary.json").read_text())
+    error = summary["pose_error_against_the_trajectory"]
+    assert len(error["translation_m"]) == 5 and error["max_translation_m"] < 0.02
+    assert summary["base_residual_m"]["max"] < 0.01
+    code, _, err = run_cli(
+        capsys, "sequence", "--scene", str(tmp_path / "nothing"), "--out", str(tmp_path / "o")
+    )
+    assert code == 2 and err.count("\n") == 1 and "no such sequence folder" in err
