@@ -1,4 +1,4 @@
-"""Datasets of a video: COCO extended with videos and tracks, MOT ground truth, BOP world poses, and a preview video.
+"""Datasets of a video: COCO with videos and tracks, MOT ground truth, BOP world poses, a preview video.
 
 - ``coco.json``: COCO instances (pycocotools loads it) extended as TAO and COCO-VID do: a
   ``videos`` list (id, name, width, height, length), images with ``video_id`` and
