@@ -45,7 +45,7 @@ from scene3d.io.fetch import NYU_LABELED_URL, download
 from scene3d.io.files import check_apart, check_output_dir, json_bytes, staged_dir, write_member
 from scene3d.io.images import encode_png
 from scene3d.io.nyu_raw import read_nyu_raw
-from scene3d.io.objects import UNITS_M, UP_AXES, import_crop, import_mesh, import_notes
+from scene3d.io.objects import UNITS_M, UP_AXES, import_crop, import_mesh, import_notes, import_views
 from scene3d.io.sunrgbd import read_sunrgbd_frame
 from scene3d.io.tum import TUM_INTRINSICS, read_tum_pair, read_tum_sequence
 from scene3d.pipeline import analyse_scene
@@ -384,15 +384,30 @@ def _add_objects(commands) -> None:
     crop = kinds.add_parser("crop", help="a photographed crop and its mask (BigBird: JPEG + PBM)")
     crop.add_argument("path", type=_path, help="the colour image")
     crop.add_argument("--mask", type=_path, required=True, help="the object mask image")
-    crop.add_argument("--height-m", type=float, required=True, help="the object's real height in metres")
-    crop.add_argument(
-        "--mask-object",
-        choices=["black", "white"],
-        default="black",
-        help="which mask colour is the object (default black, as in BigBird)",
+    views = kinds.add_parser(
+        "views",
+        help="BigBird photographs of one object from several cameras: a multi-view sprite",
+        description="A folder of BigBird photographs NPk_A.jpg (camera k = 1-5, turntable angle A "
+        "degrees), each with its mask NPk_A.pbm beside it or masks/NPk_A_mask.pbm; the cameras' "
+        "elevations are 13, 32, 51, 70 and 89 degrees. Placement draws the view nearest the "
+        "camera's elevation over the object.",
     )
-    crop.add_argument("--no-refine", action="store_true", help="keep the mask as given (no GrabCut)")
-    for parser in (mesh, crop):
+    views.add_argument("path", type=_path, help="the folder of photographs and masks")
+    for parser in (crop, views):
+        parser.add_argument(
+            "--height-m",
+            type=float,
+            required=True,
+            help="the object's real height in metres (as the lowest view shows it)",
+        )
+        parser.add_argument(
+            "--mask-object",
+            choices=["black", "white"],
+            default="black",
+            help="which mask colour is the object (default black, as in BigBird)",
+        )
+        parser.add_argument("--no-refine", action="store_true", help="keep the masks as given (no GrabCut)")
+    for parser in (mesh, crop, views):
         parser.add_argument("--category", required=True, help="the detector class name")
         parser.add_argument("--name", help="the object's name (default: the file name)")
         parser.add_argument("--overwrite", action="store_true")
@@ -797,6 +812,9 @@ def _objects(args: argparse.Namespace) -> int:
                     "name": asset.name,
                     "category": asset.category,
                     "kind": "sprite" if asset.is_sprite else "mesh",
+                    "views": [
+                        {"elevation_deg": v.elevation_deg, "azimuth_deg": v.azimuth_deg} for v in asset.views
+                    ],
                     "extents_m": [round(float(v), 4) for v in extents],
                     "height_m": round(asset.height_m, 4),
                     "vertices": len(asset.mesh.vertices),
@@ -811,11 +829,16 @@ def _objects(args: argparse.Namespace) -> int:
     if args.kind == "mesh":
         asset = import_mesh(args.path, args.unit, name, args.category, args.up)
         source = {"file": str(args.path), "unit": args.unit, "up": args.up}
-    else:
+    elif args.kind == "crop":
         asset = import_crop(
             args.path, args.mask, args.height_m, name, args.category, args.mask_object, not args.no_refine
         )
         source = {"image": str(args.path), "mask": str(args.mask), "refined": not args.no_refine}
+    else:
+        asset = import_views(
+            args.path, args.height_m, name, args.category, args.mask_object, not args.no_refine
+        )
+        source = {"folder": str(args.path), "refined": not args.no_refine}
     notes = import_notes(asset)
     target = catalog.import_object(asset, source, args.data_dir, args.overwrite)
     print(f"imported {asset.name} ({asset.category}, {asset.height_m:.3f} m tall) into {target}")

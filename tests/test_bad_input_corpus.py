@@ -106,9 +106,10 @@ def walls_only(tmp: Path) -> tuple[list[str], str, str]:
     from scene3d.io.folder import write_scene_folder
     from scene3d.scene import Scene
 
-    frame, _ = room_frame(pitch_deg=-10)  # looking up at the walls: no floor, no table
-    write_scene_folder(Scene("walls", frame.rgb, frame.depth_m, frame.intrinsics), tmp / "walls")
-    return place(tmp / "walls", tmp), "walls", "no support surface found"
+    frame, _ = room_frame(pitch_deg=-10, known_gravity=True)  # looking up at the walls: no floor, no table
+    scene = Scene("walls", frame.rgb, frame.depth_m, frame.intrinsics, gravity=frame.gravity)
+    write_scene_folder(scene, tmp / "walls")
+    return place(tmp / "walls", tmp), "walls", "no upward-facing level surface"
 
 
 def broken_checkpoint(tmp: Path) -> tuple[list[str], str, str]:

@@ -3,18 +3,23 @@ sprite is never seen from far off every elevation it was photographed from."""
 
 from __future__ import annotations
 
+import json
 from collections import Counter
 
+import cv2
 import numpy as np
 import pytest
 import trimesh
 
 from scene3d.baseline import object_views
+from scene3d.io.catalog import load_objects
+from scene3d.io.objects import cut_crop, find_views
 from scene3d.objects import multi_view_sprite, sprite_asset
 from scene3d.pipeline import analyse_scene
 from scene3d.placement import PlacementParams, place_asset, placement_space
 
 from scenes import camera_pose, look_down_at, support_frame
+from tests_support import run_cli
 
 DESK = ((-0.8, 0.5, 0.0), (0.8, 1.5, 0.75))
 
@@ -89,3 +94,63 @@ def test_the_2d_baseline_pastes_every_photograph_of_a_multi_view_sprite(renderer
     assert [v.elevation_deg for v in views] == [13.0, 51.0, 89.0]
     assert len({v.median_depth_m for v in views}) == 1  # one camera distance for them all
     assert [v.rgba.shape[0] for v in views] == [60, 50, 40]
+
+
+def test_bigbird_photographs_import_as_one_multi_view_sprite(capsys, tmp_path, realdata) -> None:
+    """honey_bunches (NP1, NP2) and mahatma_rice (NP1, NP5): each camera's view at its elevation,
+    every view at one pixel scale, stored and read back as imported, then placed by a camera."""
+    data = ["--data-dir", str(tmp_path / "data")]
+    folders = {"honey_bunches": (0.27, [13.0, 32.0]), "mahatma_rice": (0.06, [13.0, 89.0])}
+    for name, (height_m, elevations) in folders.items():
+        folder = realdata / "objects" / "bigbird" / name
+        code, out, err = run_cli(
+            capsys,
+            *data,
+            "objects",
+            "import",
+            "views",
+            str(folder),
+            "--height-m",
+            str(height_m),
+            "--category",
+            "box",
+        )
+        assert code == 0, err
+        code, out, _ = run_cli(capsys, *data, "objects", "show", name)
+        shown = json.loads(out)
+        assert [v["elevation_deg"] for v in shown["views"]] == elevations and shown["kind"] == "sprite"
+        (sprite,) = load_objects([name], tmp_path / "data")
+        crops = [cut_crop(image, mask) for image, mask, _, _ in find_views(folder)]
+        lowest = crops[0][..., 3].any(axis=1).sum()
+        for view, crop in zip(sprite.views, crops, strict=True):  # one metre-per-pixel for all views
+            vertices = view.asset.mesh.vertices
+            card_length_m = np.hypot(vertices[:, 1], vertices[:, 2]).max()
+            assert card_length_m == pytest.approx(
+                height_m * crop[..., 3].any(axis=1).sum() / lowest, rel=0.02
+            )
+    out = tmp_path / "out"
+    args = ["place", "--scene", "demo_kitchen_0001", "--objects", "3", "--assets", "honey_bunches"]
+    code, _, err = run_cli(capsys, *data, *args, "--images", "1", "--no-compare", "--out", str(out))
+    assert code == 0, err
+    coco = json.loads((out / "coco.json").read_text())
+    assert len(coco["annotations"]) >= 1
+
+
+@pytest.mark.parametrize("damage", ["no-photographs", "mask-missing", "angle-out-of-range"])
+def test_a_bigbird_folder_that_is_not_one_is_refused_in_one_line(capsys, tmp_path, damage: str) -> None:
+    folder = tmp_path / "views"
+    folder.mkdir()
+    photograph = folder / ("NP1_400.jpg" if damage == "angle-out-of-range" else "NP1_0.jpg")
+    if damage != "no-photographs":
+        cv2.imwrite(str(photograph), np.full((40, 30, 3), 128, np.uint8))
+    if damage == "angle-out-of-range":
+        cv2.imwrite(str(folder / "NP1_400.pbm"), np.zeros((40, 30), np.uint8))
+    args = ["objects", "import", "views", str(folder), "--height-m", "0.2", "--category", "box"]
+    code, out, err = run_cli(capsys, "--data-dir", str(tmp_path / "data"), *args)
+    expected = {
+        "no-photographs": "no BigBird photographs",
+        "mask-missing": "NP1_0.pbm",
+        "angle-out-of-range": "0-359",
+    }
+    assert code == 2 and out == "" and err.count("\n") == 1 and expected[damage] in err, err
+    assert not (tmp_path / "data" / "objects").exists()

@@ -6,7 +6,10 @@ An imported object lives in a folder ``<name>/`` holding ``object.json``::
      "kind": "mesh", "file": "model.glb", "source": {...}}
 
 ``kind`` is ``mesh`` (``model.glb``: metres, object frame, texture embedded) or
-``sprite`` (``sprite.png``: straight-alpha RGBA crop, with ``"height_m"``).
+``sprite`` (``sprite.png``: straight-alpha RGBA crop, with ``"height_m"``). A multi-view
+sprite adds ``"views"``: one ``{"file": "views/NP1_123.png", "elevation_deg": 13.0,
+"azimuth_deg": 123.0}`` per photograph (all at one pixel scale, taken from one distance);
+``sprite.png`` is then its lowest view, whose pixel height spans ``height_m``.
 
 A mesh is refused, in one line, when it cannot be an object standing on a surface: no
 faces, non-finite vertices, no area, a convex hull thinner than MIN_THICKNESS_M (flat,
@@ -20,6 +23,7 @@ from __future__ import annotations
 import contextlib
 import json
 import logging
+import re
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -32,7 +36,14 @@ from scene3d.errors import InputError, excerpt, one_line
 from scene3d.io.files import read_json_object, spec_member, spec_number, spec_text, write_member
 from scene3d.io.images import check_pixels, encode_png, read_image, read_rgb
 from scene3d.io.names import check_category
-from scene3d.objects import ObjectAsset, limit_texture, sprite_asset, white_material
+from scene3d.objects import (
+    MAX_TEXTURE_PX,
+    ObjectAsset,
+    limit_texture,
+    multi_view_sprite,
+    sprite_asset,
+    white_material,
+)
 
 FORMAT_NAME = "scene3d-object"
 FORMAT_VERSION = 1
@@ -52,6 +63,11 @@ _TEXTURE_FAILURES = (
     "`image/ktx2` textures are unsupported",
 )
 """How trimesh's log starts when it drops a texture or a material it could not read."""
+BIGBIRD_ELEVATIONS_DEG = {"NP1": 13.0, "NP2": 32.0, "NP3": 51.0, "NP4": 70.0, "NP5": 89.0}
+"""Elevation over the turntable of BigBird's five cameras, degrees, measured from the ellipse
+the turntable's plate makes in their photographs (width over height of its outline)."""
+VIEW_FILE = re.compile(r"(NP[1-5])_(\d{1,3})\.(jpg|jpeg|png)", re.IGNORECASE)
+"""A BigBird photograph's file name: camera and turntable angle in degrees, ``NP2_342.jpg``."""
 UP_AXES = {
     "x": [1, 0, 0],
     "y": [0, 1, 0],
@@ -257,6 +273,22 @@ def read_crop_mask(path: Path, shape: tuple[int, int], object_is: str) -> np.nda
     return mask
 
 
+def cut_crop(
+    image_path: Path, mask_path: Path, object_is: str = "black", refine: bool = True, margin_px: int = 2
+) -> np.ndarray:
+    """A photographed crop as straight-alpha RGBA (H, W, 4) uint8 at full resolution, cut to
+    its mask's box plus ``margin_px``; the mask refined with :func:`refine_mask` unless
+    ``refine`` is False."""
+    rgb = read_rgb(Path(image_path))
+    mask = read_crop_mask(Path(mask_path), rgb.shape[:2], object_is)
+    if refine:
+        mask = refine_mask(rgb, mask)
+    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+    top, bottom = max(0, rows[0] - margin_px), min(mask.shape[0], rows[-1] + 1 + margin_px)
+    left, right = max(0, cols[0] - margin_px), min(mask.shape[1], cols[-1] + 1 + margin_px)
+    return np.ascontiguousarray(np.dstack([rgb, mask.astype(np.uint8) * 255])[top:bottom, left:right])
+
+
 def import_crop(
     image_path: Path,
     mask_path: Path,
@@ -265,25 +297,73 @@ def import_crop(
     category: str,
     object_is: str = "black",
     refine: bool = True,
-    margin_px: int = 2,
 ) -> ObjectAsset:
-    """A sprite from a photographed crop and its mask (BigBird style: JPEG + PBM, object black).
-
-    The mask is refined with :func:`refine_mask` unless ``refine`` is False, the
-    crop is cut to the mask's box plus ``margin_px`` and its alpha is the mask.
-    """
+    """A sprite from a photographed crop and its mask (BigBird style: JPEG + PBM, object black),
+    cut by :func:`cut_crop` and downscaled to the texture limit."""
     check_category(image_path, category)
     check_height(image_path, height_m)
-    rgb = read_rgb(Path(image_path))
-    mask = read_crop_mask(Path(mask_path), rgb.shape[:2], object_is)
-    if refine:
-        mask = refine_mask(rgb, mask)
-    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
-    top, bottom = max(0, rows[0] - margin_px), min(mask.shape[0], rows[-1] + 1 + margin_px)
-    left, right = max(0, cols[0] - margin_px), min(mask.shape[1], cols[-1] + 1 + margin_px)
-    rgba = np.dstack([rgb, mask.astype(np.uint8) * 255])[top:bottom, left:right]
-    rgba = np.asarray(limit_texture(Image.fromarray(np.ascontiguousarray(rgba))))
+    rgba = np.asarray(limit_texture(Image.fromarray(cut_crop(image_path, mask_path, object_is, refine))))
     return sprite_asset(name, category, rgba, height_m)
+
+
+def find_views(folder: Path) -> list[tuple[Path, Path, float, float]]:
+    """BigBird photographs in ``folder``: (image, mask, elevation, turntable angle in degrees)
+    for every ``NPk_A.jpg`` with its mask beside it (``NPk_A.pbm``) or in ``masks/``
+    (``NPk_A_mask.pbm``, BigBird's layout), ordered by camera and angle."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise InputError(folder, "not a folder (expected BigBird photographs NP1_0.jpg ... and their masks)")
+    views = []
+    for image in sorted(folder.iterdir()):
+        match = VIEW_FILE.fullmatch(image.name)
+        if match is None:
+            continue
+        camera, angle = match.group(1).upper(), int(match.group(2))
+        if angle >= 360:
+            raise InputError(image, f"turntable angle {angle} is not 0-359 degrees")
+        masks = [folder / f"{image.stem}.pbm", folder / "masks" / f"{image.stem}_mask.pbm"]
+        mask = next((m for m in masks if m.is_file()), None)
+        if mask is None:
+            raise InputError(image, f"no mask beside it ({masks[0].name}) or in masks/ ({masks[1].name})")
+        views.append((image, mask, BIGBIRD_ELEVATIONS_DEG[camera], float(angle)))
+    if not views:
+        raise InputError(folder, "no BigBird photographs in it (NP1_0.jpg ... NP5_357.jpg, with masks)")
+    return sorted(views, key=lambda view: (view[2], view[3]))
+
+
+def import_views(
+    folder: Path, height_m: float, name: str, category: str, object_is: str = "black", refine: bool = True
+) -> ObjectAsset:
+    """A multi-view sprite from a folder of BigBird photographs (:func:`find_views`).
+
+    Every view is cut by :func:`cut_crop` and all are downscaled by one factor (the largest
+    fitting the texture limit), so they keep one pixel scale; ``height_m`` is the object's
+    height as the lowest camera sees it.
+    """
+    check_category(folder, category)
+    check_height(folder, height_m)
+    views = find_views(folder)
+    crops = [cut_crop(image, mask, object_is, refine) for image, mask, _, _ in views]
+    scale = min(1.0, MAX_TEXTURE_PX / max(max(crop.shape[:2]) for crop in crops))
+    photographs = [
+        (_scaled(crop, scale), elevation, azimuth)
+        for crop, (_, _, elevation, azimuth) in zip(crops, views, strict=True)
+    ]
+    return multi_view_sprite(name, category, photographs, height_m)
+
+
+def _scaled(rgba: np.ndarray, scale: float) -> np.ndarray:
+    """``rgba`` resized by ``scale`` (area filter), unchanged at 1."""
+    if scale >= 1.0:
+        return rgba
+    image = Image.fromarray(rgba)
+    size = (max(1, round(image.width * scale)), max(1, round(image.height * scale)))
+    return np.asarray(image.resize(size, Image.Resampling.BOX))
+
+
+def view_file(index: int, elevation_deg: float, azimuth_deg: float) -> str:
+    """The member of an object folder holding a multi-view sprite's ``index``-th view."""
+    return f"views/{index:02d}_elevation{elevation_deg:g}_azimuth{azimuth_deg:g}.png"
 
 
 def save_object(asset: ObjectAsset, folder: Path, source: dict) -> None:
@@ -292,12 +372,51 @@ def save_object(asset: ObjectAsset, folder: Path, source: dict) -> None:
     spec = {"format": FORMAT_NAME, "version": FORMAT_VERSION, "name": asset.name, "category": asset.category}
     if asset.is_sprite:
         spec.update(kind="sprite", file="sprite.png", height_m=asset.height_m)
-        write_member(folder, "sprite.png", encode_png(cv2.cvtColor(asset.sprite_rgba, cv2.COLOR_RGBA2BGRA)))
+        write_member(folder, "sprite.png", _sprite_png(asset))
+        views = []
+        for index, view in enumerate(asset.views):
+            member = view_file(index, view.elevation_deg, view.azimuth_deg)
+            write_member(folder, member, _sprite_png(view.asset))
+            views.append(
+                {"file": member, "elevation_deg": view.elevation_deg, "azimuth_deg": view.azimuth_deg}
+            )
+        if views:
+            spec["views"] = views
     else:
         spec.update(kind="mesh", file="model.glb")
         write_member(folder, "model.glb", asset.mesh.export(file_type="glb"))
     spec["source"] = source
     write_member(folder, "object.json", (json.dumps(spec, indent=2) + "\n").encode())
+
+
+def _sprite_png(asset: ObjectAsset) -> bytes:
+    return encode_png(cv2.cvtColor(asset.sprite_rgba, cv2.COLOR_RGBA2BGRA))
+
+
+def _read_sprite(file: Path) -> np.ndarray:
+    """A sprite PNG as straight-alpha RGBA; InputError if it has no alpha."""
+    bgra = read_image(file)
+    if bgra.ndim != 3 or bgra.shape[2] != 4:
+        raise InputError(file, "sprite must be an RGBA PNG")
+    return cv2.cvtColor(bgra, cv2.COLOR_BGRA2RGBA)
+
+
+def _read_views(folder: Path, spec_path: Path, entries: object) -> list[tuple[np.ndarray, float, float]]:
+    """The photographs a multi-view sprite's ``"views"`` names: (RGBA, elevation, azimuth)."""
+    if not isinstance(entries, list) or not entries:
+        raise InputError(spec_path, "'views' must be a non-empty list")
+    photographs = []
+    for number, entry in enumerate(entries):
+        where = f"views[{number}]"
+        if not isinstance(entry, dict):
+            raise InputError(spec_path, f"{where} must be an object with file, elevation_deg, azimuth_deg")
+        elevation = spec_number(spec_path, f"{where}.elevation_deg", entry.get("elevation_deg"))
+        azimuth = spec_number(spec_path, f"{where}.azimuth_deg", entry.get("azimuth_deg"))
+        if not (0.0 <= elevation <= 90.0 and 0.0 <= azimuth < 360.0):
+            raise InputError(spec_path, f"{where}: elevation must be 0-90 and azimuth 0-360 degrees")
+        file = spec_member(folder, spec_path, f"{where}.file", entry.get("file"))
+        photographs.append((_read_sprite(file), elevation, azimuth))
+    return photographs
 
 
 def load_object(folder: Path) -> ObjectAsset:
@@ -315,10 +434,9 @@ def load_object(folder: Path) -> ObjectAsset:
     file = spec_member(folder, spec_path, OBJECT_FILE_FIELD, spec.get(OBJECT_FILE_FIELD))
     if spec.get("kind") == "sprite":
         height_m = check_height(spec_path, spec_number(spec_path, "height_m", spec.get("height_m")))
-        bgra = read_image(file)
-        if bgra.ndim != 3 or bgra.shape[2] != 4:
-            raise InputError(file, "sprite must be an RGBA PNG")
-        return sprite_asset(name, category, cv2.cvtColor(bgra, cv2.COLOR_BGRA2RGBA), height_m)
+        if "views" in spec:
+            return multi_view_sprite(name, category, _read_views(folder, spec_path, spec["views"]), height_m)
+        return sprite_asset(name, category, _read_sprite(file), height_m)
     if spec.get("kind") != "mesh":
         raise InputError(spec_path, f"'kind' must be 'mesh' or 'sprite', got {excerpt(spec.get('kind'))}")
     mesh = _load_trimesh(file)
