@@ -46,7 +46,7 @@ from scene3d.io.files import check_apart, check_output_dir, json_bytes, staged_d
 from scene3d.io.images import encode_png
 from scene3d.io.nyu_raw import read_nyu_raw
 from scene3d.io.objects import UNITS_M, UP_AXES, import_crop, import_mesh, import_notes, import_views
-from scene3d.io.sunrgbd import read_sunrgbd_frame
+from scene3d.io.sunrgbd import frame_folders, read_sunrgbd_frame
 from scene3d.io.tum import TUM_INTRINSICS, read_tum_pair, read_tum_sequence
 from scene3d.pipeline import analyse_scene
 from scene3d.placement import POSITIONS
@@ -154,6 +154,13 @@ def _add_composite_options(parser: argparse.ArgumentParser) -> None:
         help="do not match the background's blur and noise",
     )
     parser.add_argument(
+        "--no-sensor-depth",
+        action="store_false",
+        dest="sensor_depth",
+        default=None,
+        help="write the objects' exact depth, not as the scene's depth sensor reads it",
+    )
+    parser.add_argument(
         "--no-previews", action="store_false", dest="previews", default=None, help="write no preview pictures"
     )
     parser.add_argument(
@@ -177,6 +184,7 @@ _COMPOSITE_KEYS = (
     "max_overlap",
     "shadow_strength",
     "sensor_effects",
+    "sensor_depth",
     "previews",
     "method",
     "seed",
@@ -339,7 +347,12 @@ def _add_scenes(commands) -> None:
 
     importer = commands.add_parser("import", help="import scenes into the catalog")
     formats = importer.add_subparsers(dest="format", required=True)
-    folder = formats.add_parser("folder", help="a scene folder (scene.json + colour + depth)")
+    folder = formats.add_parser(
+        "folder",
+        help="a scene folder: scene.json naming its colour, depth (and labels) images",
+        description="A folder with scene.json (intrinsics, depth scale, the colour/depth/labels "
+        "member files, optional gravity) and the images it names; see docs/formats.md.",
+    )
     folder.add_argument("path", type=_path)
     folder.add_argument("--id", required=True, dest="scene_id")
     labeled = formats.add_parser(
@@ -347,17 +360,34 @@ def _add_scenes(commands) -> None:
     )
     labeled.add_argument("path", type=_path)
     labeled.add_argument("--inpainted-depth", action="store_true", help="use the in-painted depths, not raw")
-    raw = formats.add_parser("nyu-raw", help="an NYU raw Kinect dump pair (PPM colour + PGM disparity)")
+    raw = formats.add_parser(
+        "nyu-raw",
+        help="an NYU raw Kinect dump pair: r-<stamp>.ppm colour and d-<stamp>.pgm disparity",
+    )
     raw.add_argument("rgb", type=_path)
     raw.add_argument("depth", type=_path)
     raw.add_argument("--id", required=True, dest="scene_id")
-    tum = formats.add_parser("tum", help="a TUM RGB-D sequence folder (rgb.txt, depth.txt) or one pair")
+    tum = formats.add_parser(
+        "tum",
+        help="a TUM RGB-D sequence folder (rgb.txt, depth.txt, rgb/*.png, depth/*.png) or one PNG pair",
+    )
     tum.add_argument("path", type=_path, help="sequence folder, or a colour PNG with --depth")
     tum.add_argument("--depth", type=_path, help="the depth PNG of a single pair")
     tum.add_argument("--id", dest="scene_id", help="the id of a single pair")
     tum.add_argument("--camera", choices=sorted(TUM_INTRINSICS), default="default", help="TUM calibration")
-    sun = formats.add_parser("sunrgbd", help="a SUN RGB-D frame folder (image/, depth/, intrinsics.txt)")
-    sun.add_argument("path", type=_path)
+    sun = formats.add_parser(
+        "sunrgbd",
+        help="SUN RGB-D frames as distributed (image/, depth/, intrinsics.txt, extrinsics/, scene.txt)",
+        description="One SUN RGB-D frame folder, or a folder holding frame folders at any depth "
+        "(SUNRGBD/kv1/). A frame reads image/<name>.jpg (or .png), depth/<name>.png (SUN's "
+        "16-bit layout), intrinsics.txt (3x3 K); extrinsics/<stamp>.txt (3x4 [R|t], the last one) "
+        "gives gravity, without it gravity is estimated; scene.txt names the scene type. Ids are "
+        "<prefix>_<scene type>_<folder name> in lowercase.",
+    )
+    sun.add_argument("path", type=_path, help="a frame folder, or a folder of frame folders")
+    sun.add_argument("--id", dest="scene_id", help="the id of a single frame (default from its folder)")
+    sun.add_argument("--prefix", default="sun", help="the ids' first word (default %(default)s)")
+    sun.add_argument("--bfx-depth", action="store_true", help="read depth_bfx/ (refined, filled), not depth/")
     for parser in (folder, labeled, raw, tum, sun):
         parser.add_argument("--overwrite", action="store_true", help="replace scenes with the same ids")
 
@@ -512,6 +542,8 @@ def _report(summary: dict, out: Path) -> None:
         print(f"scene3d: skipped {scene_id}: {reason}", file=sys.stderr)
     for reason, count in summary["shortfall_reasons"].items():
         print(f"scene3d: {count} image(s) short of objects: {reason}", file=sys.stderr)
+    for reason, count in summary["positions_refused"].items():
+        print(f"scene3d: note: {count} candidate position(s) refused: {reason}", file=sys.stderr)
 
 
 def _variants(text: str) -> list[Variant]:
@@ -763,7 +795,12 @@ def _scenes_to_import(args: argparse.Namespace) -> tuple[Iterable[Scene], int | 
     if args.format == "nyu-raw":
         return [read_nyu_raw(args.rgb, args.depth, args.scene_id)], 1
     if args.format == "sunrgbd":
-        return [read_sunrgbd_frame(args.path)], 1
+        frames = frame_folders(args.path)
+        if args.scene_id is not None:
+            if len(frames) != 1:
+                raise InputError(args.path, f"--id names one frame, but the folder holds {len(frames)}")
+            return [read_sunrgbd_frame(frames[0], args.bfx_depth, args.scene_id)], 1
+        return (read_sunrgbd_frame(f, args.bfx_depth, prefix=args.prefix) for f in frames), len(frames)
     camera = TUM_INTRINSICS[args.camera]
     if args.depth is None:
         return read_tum_sequence(args.path, camera), None

@@ -95,6 +95,8 @@ class JobConfig:
         max_overlap: the RSS 2017 occlusion cap between two silhouettes (None = no cap).
         shadow_strength: darkness of contact shadows, 0 (off) to 1.
         sensor_effects: match the background's blur and noise.
+        sensor_depth: read the objects' depth as the scene's depth sensor would (noise,
+            quantisation, holes; see scene3d.sensor); annotations stay exact.
         previews: write preview pictures with boxes.
         method: "3d" (the compositor) or a 2D baseline variant such as "SP-BL-SS" (see
             scene3d.baseline; blend, positions and the 3D appearance settings do not apply).
@@ -115,6 +117,7 @@ class JobConfig:
     max_overlap: float | None = None
     shadow_strength: float = 0.45
     sensor_effects: bool = True
+    sensor_depth: bool = True
     previews: bool = True
     method: str = "3d"
 
@@ -164,6 +167,7 @@ class JobConfig:
             colour_match=self.colour_match,
             shadows=ShadowParams(strength=self.shadow_strength),
             sensor=SensorParams() if self.sensor_effects else None,
+            sensor_depth=self.sensor_depth,
             min_visib_fract=self.min_visib_fract,
             max_overlap=self.max_overlap,
         )
@@ -448,6 +452,7 @@ class _Brief:
     seed: list[int]
     objects_placed: int
     shortfall_reason: str | None
+    placement_refusals: dict[str, int]
     category_ids: tuple[int, ...]
 
     @classmethod
@@ -458,6 +463,7 @@ class _Brief:
             record["seed"],
             record["objects_placed"],
             record["shortfall_reason"],
+            record["placement_refusals"],
             tuple(a["category_id"] for a in record["coco_annotations"]),
         )
 
@@ -470,6 +476,9 @@ def _summary(records: list[_Brief], spec: DatasetSpec, config: JobConfig, skippe
     shortfalls = Counter(
         r.shortfall_reason.split(": ", 1)[-1] for r in records if r.shortfall_reason is not None
     )
+    refusals: Counter[str] = Counter()
+    for record in records:
+        refusals.update(record.placement_refusals)
     return {
         "images": len(records),
         "objects_asked": len(records) * config.objects_per_image,
@@ -479,6 +488,7 @@ def _summary(records: list[_Brief], spec: DatasetSpec, config: JobConfig, skippe
         "images_per_scene": dict(sorted(Counter(r.scene_id for r in records).items())),
         "images_short_of_objects": sum(shortfalls.values()),
         "shortfall_reasons": dict(sorted(shortfalls.items())),
+        "positions_refused": dict(sorted(refusals.items())),
         "scenes_skipped": dict(sorted(skipped.items())),
     }
 

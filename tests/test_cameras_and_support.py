@@ -2,16 +2,21 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
 from scene3d.errors import InputError
 from scene3d.geometry import PlaneParams, estimate_gravity, extract_planes, scene_cloud
+from scene3d.io.catalog import load_objects
+from scene3d.io.folder import write_scene_folder
 from scene3d.library import soda_can
 from scene3d.pipeline import CompositeParams, analyse_scene, make_composite
 from scene3d.scene import Scene
 
 from scenes import NYU, camera_pose, look_down_at, support_frame
+from tests_support import run_cli
 
 DESK = ((-0.8, 0.5, 0.0), (0.8, 1.5, 0.75))  # 1.6 m x 1.0 m, 0.75 m high
 LOW_TABLE = ((-0.5, 1.2, 0.0), (0.5, 1.9, 0.5))
@@ -124,3 +129,41 @@ def test_a_tiny_minimum_size_and_a_long_range_allow_far_objects(renderer) -> Non
         scene, geometry, [soda_can(0)], 8, np.random.default_rng(2), renderer, params=params
     )
     assert max(p.pose[2, 3] for p in composite.placements) > 3.5
+
+
+@pytest.mark.parametrize("camera", ["steep-desk", "cart-height"])
+def test_planes_and_place_from_the_command_line_stand_objects_on_the_furniture(
+    capsys, tmp_path, camera: str
+) -> None:
+    """A scene folder without gravity: ``planes`` finds gravity within 1 degree and the furniture
+    as the one placement target; ``place`` stands every object's base on it (within 1 cm)."""
+    if camera == "steep-desk":
+        scene, gravity = support_frame(look_down_at((0.0, 1.0, 0.75), 0.7, 80.0), [DESK])
+    else:
+        scene, gravity = support_frame(camera_pose((0.0, 0.2, 0.91), 25.0), [LOW_TABLE])
+    write_scene_folder(scene, tmp_path / camera)
+    code, _, err = run_cli(
+        capsys, "planes", "--scene", str(tmp_path / camera), "--out", str(tmp_path / "planes")
+    )
+    assert code == 0, err
+    summary = json.loads((tmp_path / "planes" / "planes.json").read_text())
+    assert angle_deg(np.array(summary["gravity"]["down"]), gravity) < 1.0
+    (target,) = [s for s in summary["surfaces"] if s["placement_target"]]
+    assert target["kind"] == "elevated"
+    if camera == "cart-height":
+        assert target["height_above_floor_m"] == pytest.approx(0.5, abs=0.02)
+    out = tmp_path / "out"
+    args = ["place", "--scene", str(tmp_path / camera), "--objects", "3", "--no-compare", "--out", str(out)]
+    code, _, err = run_cli(capsys, *args)
+    assert code == 0, err
+    annotations = json.loads((out / "coco.json").read_text())["annotations"]
+    assert annotations
+    normal, offset = np.array(target["normal"]), target["offset_m"]
+    for annotation in annotations:  # the lowest point of each object lies on the furniture
+        (asset,) = load_objects([annotation["asset"]])
+        rotation, translation = (
+            np.reshape(annotation["pose"]["R"], (3, 3)),
+            np.array(annotation["pose"]["t_m"]),
+        )
+        heights = (asset.mesh.vertices @ rotation.T + translation) @ normal + offset
+        assert abs(heights.min()) < 0.01

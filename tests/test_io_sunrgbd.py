@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import cv2
@@ -9,6 +10,7 @@ import numpy as np
 import pytest
 
 from scene3d.errors import InputError
+from scene3d.io import catalog
 from scene3d.io.sunrgbd import (
     SUN_FROM_OPENCV,
     decode_sun_depth,
@@ -17,6 +19,8 @@ from scene3d.io.sunrgbd import (
     read_rtilt,
     read_sunrgbd_frame,
 )
+
+from tests_support import run_cli
 
 A = SUN_FROM_OPENCV
 K_TEXT = "518.857901 0 284.582449\n0 519.469611 208.736166\n0 0 1\n"
@@ -157,7 +161,7 @@ def make_frame_folder(root: Path, name: str = "NYU0042", theta_deg: float = 15.0
 def test_read_frame_folder(tmp_path) -> None:
     folder = make_frame_folder(tmp_path)
     scene = read_sunrgbd_frame(folder)
-    assert scene.scene_id == "sun_bedroom_NYU0042"
+    assert scene.scene_id == "sun_bedroom_nyu0042"  # the distributed folder name, as a valid id
     assert scene.rgb.shape == (427, 561, 3)
     assert np.abs(scene.rgb.astype(int) - [30, 160, 90]).max() <= 3  # JPEG
     assert scene.depth_m[100, 100] == np.float32(2.345)
@@ -170,17 +174,57 @@ def test_read_frame_folder(tmp_path) -> None:
     assert read_sunrgbd_frame(folder, use_bfx_depth=True).depth_m[100, 100] == np.float32(2.445)
 
 
-def test_missing_pieces_name_the_file(tmp_path) -> None:
+@pytest.mark.parametrize(
+    "damage, where, problem",
+    [
+        ("intrinsics.txt", "intrinsics.txt", "file not found"),
+        ("image", "image", "folder not found"),
+        ("depth", "depth", "folder not found"),
+        ("image/NYU0042.jpg", "image", r"exactly one colour image \(.jpg/.jpeg/.png\) file, found none"),
+    ],
+)
+def test_missing_pieces_name_the_file(tmp_path, damage: str, where: str, problem: str) -> None:
     folder = make_frame_folder(tmp_path)
+    target = folder / damage
+    shutil.rmtree(target) if target.is_dir() else target.unlink()
+    with pytest.raises(InputError, match=problem) as error:
+        read_sunrgbd_frame(folder)
+    assert error.value.where == str(folder / where)
+
+
+def test_a_frame_as_distributed_capitals_and_no_extrinsics_or_scene_type(tmp_path) -> None:
+    """Capital suffixes, no extrinsics (gravity left to the planes) and no scene.txt still read."""
+    folder = make_frame_folder(tmp_path, "0000103")
+    (folder / "image" / "0000103.jpg").rename(folder / "image" / "0000103.JPG")
+    shutil.rmtree(folder / "extrinsics")
     (folder / "scene.txt").unlink()
-    with pytest.raises(InputError, match="file not found") as error:
-        read_sunrgbd_frame(folder)
-    assert error.value.where == str(folder / "scene.txt")
-    folder = make_frame_folder(tmp_path, "NYU0043")
-    (folder / "image" / "NYU0043.jpg").rename(folder / "image" / "other.png")
-    with pytest.raises(InputError, match=r"exactly one \*.jpg file, found none") as error:
-        read_sunrgbd_frame(folder)
-    assert error.value.where == str(folder / "image")
+    scene = read_sunrgbd_frame(folder, prefix="kv2")
+    assert scene.scene_id == "kv2_0000103" and scene.gravity is None
+    assert scene.metadata["rtilt"] is None and "gravity is estimated" in scene.metadata["note"]
+
+
+def test_a_folder_of_frames_imports_each_under_its_own_id(capsys, tmp_path) -> None:
+    root = tmp_path / "SUNRGBD" / "kv1"
+    for name in ("NYU0042", "NYU0043"):
+        make_frame_folder(root / "NYUdata", name)
+    data = ["--data-dir", str(tmp_path / "data")]
+    code, _, err = run_cli(capsys, *data, "import", "sunrgbd", str(root), "--prefix", "kv1")
+    assert code == 0, err
+    assert {"kv1_bedroom_nyu0042", "kv1_bedroom_nyu0043"} <= set(catalog.list_scenes(tmp_path / "data"))
+    code, _, err = run_cli(capsys, *data, "import", "sunrgbd", str(root), "--id", "one")
+    assert code == 2 and "--id names one frame, but the folder holds 2" in err and err.count("\n") == 1
+    code, _, err = run_cli(
+        capsys,
+        *data,
+        "import",
+        "sunrgbd",
+        str(tmp_path / "SUNRGBD" / "kv1" / "NYUdata" / "NYU0042"),
+        "--id",
+        "mine",
+    )
+    assert code == 0 and "mine" in catalog.list_scenes(tmp_path / "data"), err
+    code, _, err = run_cli(capsys, *data, "import", "sunrgbd", str(tmp_path / "data"))
+    assert code == 2 and "no SUN RGB-D frame in it" in err, err
 
 
 def test_depth_size_must_match_the_image(tmp_path) -> None:

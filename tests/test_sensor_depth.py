@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import json
 from dataclasses import replace
 
+import cv2
 import numpy as np
 import pytest
 
@@ -18,6 +20,7 @@ from scene3d.sensor import (
 )
 
 from scenes import NYU
+from tests_support import run_cli
 
 
 def tilted_plane(noise_scale: float, quantum_m: float, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -107,3 +110,25 @@ def test_sensor_depth_leaves_colour_and_annotations_exact(renderer) -> None:
     assert np.median(np.abs(true.depth_m[read] - exact.depth_m[read])) < 0.01
     # besides the objects only their projector shadows lose readings
     assert np.all(true.depth_m[changed & ~objects] == 0)
+
+
+def test_no_sensor_depth_writes_the_exact_object_depth(capsys, tmp_path) -> None:
+    """``--no-sensor-depth`` (``sensor_depth: false`` in job.json) gives the same objects, with
+    their exact depth: no dropouts on them, and no projector shadow beside them (the sensor's
+    depth differs outside the objects only by holes within a few pixels of them)."""
+    depths, instances = {}, {}
+    for exact in (False, True):
+        out = tmp_path / str(exact)
+        args = ["place", "--scene", "demo_kitchen_0001", "--objects", "4", "--no-compare", "--out", str(out)]
+        code, _, err = run_cli(capsys, *args, *(["--no-sensor-depth"] if exact else []))
+        assert code == 0, err
+        assert json.loads((out / "job.json").read_text())["config"]["sensor_depth"] is (not exact)
+        instances[exact] = cv2.imread(str(out / "instances" / "000000.png"), cv2.IMREAD_UNCHANGED)
+        depths[exact] = cv2.imread(str(out / "depth" / "000000.png"), cv2.IMREAD_UNCHANGED)
+    assert np.array_equal(instances[True], instances[False])
+    objects = instances[True] > 0
+    assert objects.any() and (depths[True][objects] > 0).all()
+    assert (depths[False][objects] == 0).any()  # the sensor drops readings on the objects
+    beside = cv2.dilate(objects.astype(np.uint8), np.ones((31, 31), np.uint8)) > 0
+    changed = (depths[True] != depths[False]) & ~objects
+    assert not (changed & ~beside).any() and (depths[False][changed] == 0).all()

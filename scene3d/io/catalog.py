@@ -16,7 +16,6 @@ import difflib
 import hashlib
 import json
 import os
-import re
 import sys
 from collections.abc import Iterable
 from pathlib import Path
@@ -34,7 +33,7 @@ from scene3d.io.files import (
 )
 from scene3d.io.folder import load_scene_folder, write_scene_folder
 from scene3d.io.images import MAX_IMAGE_BYTES
-from scene3d.io.names import is_name
+from scene3d.io.names import is_name, to_name
 from scene3d.io.objects import OBJECT_FILE_FIELD, load_object, save_object
 from scene3d.library import BUILTIN_OBJECTS, TEXTURE_VARIANTS
 from scene3d.objects import ObjectAsset
@@ -242,8 +241,7 @@ def import_object(
 
 def object_name_from(path: Path) -> str:
     """A valid object name made from a file name: ``Honey Bunches.JPG`` -> ``honey_bunches``."""
-    name = re.sub(r"[^a-z0-9_-]+", "_", Path(path).stem.lower()).strip("_-")
-    return name[:64] or "object"
+    return to_name(Path(path).stem, "object")
 
 
 def import_scenes(

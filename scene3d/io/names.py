@@ -19,6 +19,13 @@ NAME = re.compile(r"[a-z0-9][a-z0-9_-]{0,63}")
 MAX_CATEGORY_CHARS = 64
 
 
+def to_name(text: str, fallback: str = "scene") -> str:
+    """A valid name made from any text: lowercased, runs of other characters as ``_``, at most
+    64 characters (``Honey Bunches`` -> ``honey_bunches``, ``NYU0001`` -> ``nyu0001``)."""
+    name = re.sub(r"[^a-z0-9_-]+", "_", text.lower()).strip("_-")[:64].rstrip("_-")
+    return name or fallback
+
+
 def is_name(text: object) -> bool:
     """Whether ``text`` is a valid scene id or object name, as a whole."""
     return isinstance(text, str) and NAME.fullmatch(text) is not None

@@ -1,11 +1,17 @@
-"""One SUN RGB-D frame folder, as distributed (e.g. ``SUNRGBD/kv1/NYUdata/NYU0001/``)::
+"""SUN RGB-D frame folders, as distributed (e.g. ``SUNRGBD/kv1/NYUdata/NYU0001/``)::
 
-    image/<name>.jpg        colour image
+    image/<name>.jpg        colour image (.jpg, .jpeg or .png, any case)
     depth/<name>.png        raw depth, 16-bit with SUN's bit layout (below); 0 = no reading
     depth_bfx/<name>.png    the same depth, refined and filled (optional; ``use_bfx_depth``)
     intrinsics.txt          the 3x3 camera matrix K as text (OpenCV convention assumed)
     extrinsics/<stamp>.txt  3x4 [R | t] text; the last file in name order is the current one
-    scene.txt               the scene type, e.g. "bedroom"
+                            (optional: without it gravity is estimated from the planes)
+    scene.txt               the scene type, e.g. "bedroom" (optional)
+
+The other files of a distributed frame (annotation*, seg.mat, fullres/, status.txt) are not
+read. A scene's id is ``<prefix>_<scene type>_<folder name>`` made a valid name (lowercase:
+``NYU0001`` -> ``sun_bedroom_nyu0001``), or the one given; a folder holding frame folders at
+any depth (``SUNRGBD/kv1/``) is read frame by frame in path order.
 
 Depth layout: SUN stores millimetres rotated left by 3 bits within 16 bits, so
 ``depth_mm = (v >> 3) | (v << 13)`` (a circular shift right by 3, as the SUN toolbox's
@@ -25,6 +31,7 @@ by theta gets ``(0, cos theta, sin theta)``.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -33,8 +40,11 @@ from scene3d.camera import Intrinsics
 from scene3d.errors import InputError, excerpt
 from scene3d.io.files import MAX_TEXT_BYTES, read_limited
 from scene3d.io.images import read_image, read_rgb
+from scene3d.io.names import to_name
 from scene3d.scene import NO_READING, Scene
 
+IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png")
+"""Colour image suffixes a frame's ``image/`` may hold (compared lowercased)."""
 MAX_DEPTH_M = 8.0
 """SUN RGB-D's depth limit; farther readings are treated as holes."""
 
@@ -100,21 +110,26 @@ def read_rtilt(path: Path) -> np.ndarray:
     return SUN_FROM_OPENCV @ rotation @ SUN_FROM_OPENCV.T
 
 
-def _only_file(folder: Path, pattern: str) -> Path:
-    matches = sorted(folder.glob(pattern))
+def _only_file(folder: Path, suffixes: tuple[str, ...], what: str) -> Path:
+    """The one file in ``folder`` whose suffix is one of ``suffixes`` (any case); InputError if
+    the folder is missing or holds none or several."""
+    if not folder.is_dir():
+        raise InputError(folder, f"folder not found (a SUN RGB-D frame keeps its {what} there)")
+    matches = sorted(p for p in folder.iterdir() if p.suffix.lower() in suffixes and p.is_file())
     if len(matches) != 1:
         found = ", ".join(path.name for path in matches) or "none"
-        raise InputError(folder, f"expected exactly one {pattern} file, found {found}")
+        kinds = "/".join(suffixes)
+        raise InputError(folder, f"expected exactly one {what} ({kinds}) file, found {found}")
     return matches[0]
 
 
-def _scene_type(folder: Path) -> str:
+def _scene_type(folder: Path) -> str | None:
+    """The scene type ``scene.txt`` names, None without one."""
     path = folder / "scene.txt"
-    text = read_limited(
-        path, MAX_TEXT_BYTES, "file not found (a SUN RGB-D frame folder names its scene type there)"
-    )
+    if not path.exists():
+        return None
     try:
-        words = text.decode("utf-8").split()
+        words = read_limited(path, MAX_TEXT_BYTES).decode("utf-8").split()
     except UnicodeDecodeError:
         raise InputError(path, "not a text file") from None
     if len(words) != 1:
@@ -122,17 +137,25 @@ def _scene_type(folder: Path) -> str:
     return words[0]
 
 
-def read_sunrgbd_frame(folder: Path, use_bfx_depth: bool = False) -> Scene:
-    """A Scene ``sun_<scene type>_<folder name>`` from one SUN RGB-D frame folder.
+def frame_scene_id(folder: Path, prefix: str = "sun") -> str:
+    """The id a frame folder's scene gets: ``<prefix>_<scene type>_<folder name>``, a valid name."""
+    scene_type = _scene_type(folder)
+    parts = [prefix, *([scene_type] if scene_type else []), Path(folder).resolve().name]
+    return to_name("_".join(parts))
+
+
+def read_sunrgbd_frame(
+    folder: Path, use_bfx_depth: bool = False, scene_id: str | None = None, prefix: str = "sun"
+) -> Scene:
+    """The Scene of one SUN RGB-D frame folder, under ``scene_id`` or :func:`frame_scene_id`.
 
     ``use_bfx_depth`` reads the refined ``depth_bfx`` instead of the raw ``depth``.
     """
     folder = Path(folder)
     if not folder.is_dir():
         raise InputError(folder, "not a folder")
-    rgb_path = _only_file(folder / "image", "*.jpg")
-    rgb = read_rgb(rgb_path)
-    depth_path = _only_file(folder / ("depth_bfx" if use_bfx_depth else "depth"), "*.png")
+    rgb = read_rgb(_only_file(folder / "image", IMAGE_SUFFIXES, "colour image"))
+    depth_path = _only_file(folder / ("depth_bfx" if use_bfx_depth else "depth"), (".png",), "depth image")
     raw = read_image(depth_path)
     if raw.ndim != 2 or raw.dtype != np.uint16:
         raise InputError(
@@ -147,16 +170,44 @@ def read_sunrgbd_frame(folder: Path, use_bfx_depth: bool = False) -> Scene:
         raise InputError(depth_path, "depth has no valid reading within 8 m")
     height, width = raw.shape
     intrinsics = read_intrinsics(folder / "intrinsics.txt", width, height)
-    extrinsics = sorted((folder / "extrinsics").glob("*.txt"))
-    if not extrinsics:
-        raise InputError(folder / "extrinsics", "no extrinsics *.txt file")
-    rtilt = read_rtilt(extrinsics[-1])
-    scene_type = _scene_type(folder)
+    extrinsics = sorted(p for p in (folder / "extrinsics").glob("*") if p.suffix.lower() == ".txt")
+    rtilt = read_rtilt(extrinsics[-1]) if extrinsics else None
     metadata = {
         "dataset": "sunrgbd",
-        "scene_type": scene_type,
+        "scene_type": _scene_type(folder),
         "source": str(folder),
-        "rtilt": rtilt.tolist(),
+        "rtilt": None if rtilt is None else rtilt.tolist(),
     }
-    scene_id = f"sun_{scene_type}_{folder.resolve().name}"
-    return Scene(scene_id, rgb, depth, intrinsics, gravity=gravity_from_rtilt(rtilt), metadata=metadata)
+    if rtilt is None:
+        metadata["note"] = "no extrinsics: gravity is estimated from the planes"
+    gravity = None if rtilt is None else gravity_from_rtilt(rtilt)
+    return Scene(
+        scene_id or frame_scene_id(folder, prefix), rgb, depth, intrinsics, gravity=gravity, metadata=metadata
+    )
+
+
+def is_frame_folder(folder: Path) -> bool:
+    """Whether ``folder`` looks like one SUN RGB-D frame (it has ``image/`` and ``intrinsics.txt``)."""
+    return (folder / "image").is_dir() and (folder / "intrinsics.txt").is_file()
+
+
+def frame_folders(root: Path) -> list[Path]:
+    """``root`` if it is a frame folder, else every frame folder under it in path order; InputError
+    naming what a frame holds if there is none."""
+    root = Path(root)
+    if not root.is_dir():
+        raise InputError(root, "not a folder")
+    if is_frame_folder(root):
+        return [root]
+    frames = sorted(p.parent for p in root.rglob("intrinsics.txt") if is_frame_folder(p.parent))
+    if not frames:
+        raise InputError(
+            root, "no SUN RGB-D frame in it (a frame folder holds image/, depth/ and intrinsics.txt)"
+        )
+    return frames
+
+
+def iter_sunrgbd_frames(root: Path, use_bfx_depth: bool = False, prefix: str = "sun") -> Iterator[Scene]:
+    """The scenes of every frame folder :func:`frame_folders` finds, read one at a time."""
+    for folder in frame_folders(root):
+        yield read_sunrgbd_frame(folder, use_bfx_depth, prefix=prefix)

@@ -98,6 +98,7 @@ RECORD_KEYS = (
     "seed",
     "objects_placed",
     "shortfall_reason",
+    "placement_refusals",
     "coco_image",
     "coco_annotations",
 )
@@ -142,6 +143,7 @@ def encode_image(index: int, composite: Composite, seed: list[int], spec: Datase
         "seed": seed,
         "objects_placed": len(composite.placements),
         "shortfall_reason": composite.shortfall_reason,
+        "placement_refusals": composite.placement_refusals,
         "coco_image": coco_image(index, w, h, composite.scene_id, seed),
         "coco_annotations": [
             coco_annotation(a, 0, index, spec.categories.index(a.category) + 1, MIN_VISIB_FRACT)
