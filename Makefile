@@ -42,7 +42,7 @@ $(BIN)/.installed: pyproject.toml
 setup: system-deps $(BIN)/.installed
 
 demo: setup
-	$(BIN)/scene3d place --scene demo_kitchen_0001 --objects 6 --assets soda_can,mug,cereal_box,bowl,bottle --images 2 --seed 31 --out $(OUT) --overwrite
+	$(BIN)/scene3d place --scene demo_kitchen_0001 --per-image 6 --assets soda_can,mug,cereal_box,bowl,bottle --images 2 --seed 31 --out $(OUT) --overwrite
 	@echo "open $(OUT)/previews/000000.jpg and $(OUT)/compare/report.html to look at the result"
 
 lint: setup

@@ -196,7 +196,13 @@ def _add_place(commands) -> None:
         "place", help="place objects on a scene's support surfaces and write composites"
     )
     place.add_argument("--scene", required=True, help="scene id (see `scene3d scenes list`) or scene folder")
-    place.add_argument("--objects", type=_positive_int, default=4, help="objects per image (default 4)")
+    place.add_argument(
+        "--per-image",
+        type=_positive_int,
+        default=4,
+        dest="objects_per_image",
+        help="objects per composite (default 4)",
+    )
     place.add_argument(
         "--assets",
         default="soda_can",
@@ -213,6 +219,7 @@ def _add_place(commands) -> None:
     )
     _add_variants_option(place)
     _add_composite_options(place)
+    _add_renamed(place, {"--objects": PER_IMAGE})
 
 
 def _add_variants_option(parser: argparse.ArgumentParser) -> None:
@@ -230,10 +237,14 @@ def _add_compare(commands) -> None:
         "compare", help="the 3D compositor against the paper's 2D baseline on one scene, with an HTML report"
     )
     compare.add_argument("--scene", required=True, help="scene id or scene folder")
+    compare.add_argument("--images", type=_positive_int, default=4, help="composites per method (default 4)")
     compare.add_argument(
-        "--n", type=_positive_int, default=4, dest="images", help="images per method (default 4)"
+        "--per-image",
+        type=_positive_int,
+        default=4,
+        dest="objects_per_image",
+        help="objects per composite (default 4)",
     )
-    compare.add_argument("--objects", type=_positive_int, default=4, help="objects per image (default 4)")
     compare.add_argument(
         "--assets", default="soda_can,mug,cereal_box,bowl,bottle", help="comma-separated object names"
     )
@@ -242,6 +253,7 @@ def _add_compare(commands) -> None:
     )
     _add_variants_option(compare)
     _add_composite_options(compare)
+    _add_renamed(compare, {"--objects": PER_IMAGE, "--n": IMAGES})
 
 
 def _add_generate(commands) -> None:
@@ -252,8 +264,8 @@ def _add_generate(commands) -> None:
     generate.add_argument(
         "--scenes", help="comma-separated scene ids, folders or patterns such as 'nyu_kitchen_*'"
     )
-    generate.add_argument("--objects", dest="assets", help="comma-separated object names (default soda_can)")
-    generate.add_argument("--n", type=_positive_int, dest="images", help="composites to make (default 1)")
+    generate.add_argument("--assets", help="comma-separated object names (default soda_can)")
+    generate.add_argument("--images", type=_positive_int, help="composites to make (default 1)")
     generate.add_argument(
         "--per-image", type=_positive_int, dest="objects_per_image", help="objects per composite (default 4)"
     )
@@ -268,6 +280,7 @@ def _add_generate(commands) -> None:
     generate.add_argument("--address", help="with --engine ray: the cluster to join (auto: the running one)")
     generate.add_argument("--resume", action="store_true", help="finish an interrupted job in --out")
     _add_composite_options(generate)
+    _add_renamed(generate, {"--objects": ASSETS, "--n": IMAGES})
 
 
 def _add_train(commands) -> None:
@@ -443,6 +456,28 @@ def _add_objects(commands) -> None:
         parser.add_argument("--overwrite", action="store_true")
 
 
+class _Renamed(argparse.Action):
+    """An option's old spelling: using it is a one-line error naming the new one."""
+
+    def __init__(self, option_strings: list[str], dest: str, new: str, **kwargs) -> None:
+        super().__init__(option_strings, argparse.SUPPRESS, nargs="?", help=argparse.SUPPRESS, **kwargs)
+        self.new = new
+
+    def __call__(self, parser, namespace, values, option_string=None) -> NoReturn:
+        parser.error(f"{option_string} is now {self.new}")
+
+
+def _add_renamed(parser: argparse.ArgumentParser, renamed: dict[str, str]) -> None:
+    """Old spellings -> what replaced them (shown in the error)."""
+    for old, new in renamed.items():
+        parser.add_argument(old, action=_Renamed, new=new)
+
+
+PER_IMAGE = "--per-image N (objects per composite)"
+ASSETS = "--assets NAMES (the object names)"
+IMAGES = "--images N (composites to make)"
+
+
 class _OneLineParser(argparse.ArgumentParser):
     """Command-line mistakes get one line (and exit 2), as every other input problem does."""
 
@@ -580,8 +615,7 @@ def _job_inputs(config: JobConfig, data: Path | None) -> list[Path]:
 
 def _place(args: argparse.Namespace) -> int:
     check_output_dir(args.out, args.overwrite)
-    values = {"scenes": [args.scene], "assets": _split(args.assets), "images": args.images}
-    config = make_config(_config_values(args, {**values, "objects_per_image": args.objects}), "command line")
+    config = make_config(_config_values(args, {"scenes": [args.scene]}), "command line")
     check_apart(args.out, _job_inputs(config, args.data_dir))
     variants = _variants(args.variants) if args.compare else []
     with staged_dir(args.out, args.overwrite) as staging:
@@ -634,8 +668,7 @@ def _sequence(args: argparse.Namespace) -> int:
 
 def _compare(args: argparse.Namespace) -> int:
     check_output_dir(args.out, args.overwrite)
-    values = {"scenes": [args.scene], "assets": _split(args.assets), "images": args.images}
-    config = make_config(_config_values(args, {**values, "objects_per_image": args.objects}), "command line")
+    config = make_config(_config_values(args, {"scenes": [args.scene]}), "command line")
     check_apart(args.out, _job_inputs(config, args.data_dir))
     variants = _variants(args.variants)
     with staged_dir(args.out, args.overwrite) as staging:

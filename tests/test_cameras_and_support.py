@@ -153,7 +153,7 @@ def test_planes_and_place_from_the_command_line_stand_objects_on_the_furniture(
     if camera == "cart-height":
         assert target["height_above_floor_m"] == pytest.approx(0.5, abs=0.02)
     out = tmp_path / "out"
-    args = ["place", "--scene", str(tmp_path / camera), "--objects", "3", "--no-compare", "--out", str(out)]
+    args = ["place", "--scene", str(tmp_path / camera), "--per-image", "3", "--no-compare", "--out", str(out)]
     code, _, err = run_cli(capsys, *args)
     assert code == 0, err
     annotations = json.loads((out / "coco.json").read_text())["annotations"]

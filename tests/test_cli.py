@@ -23,7 +23,7 @@ from scenes import room_frame
 from tests_support import run_cli
 
 DEMO = assets_dir() / "scenes" / "demo_kitchen_0001"
-DEMO_ARGS = ["place", "--scene", "demo_kitchen_0001", "--objects", "6", "--images", "2", "--seed", "5"]
+DEMO_ARGS = ["place", "--scene", "demo_kitchen_0001", "--per-image", "6", "--images", "2", "--seed", "5"]
 
 
 def digest(folder: Path) -> dict[str, str]:
@@ -181,7 +181,7 @@ def test_import_then_place_by_id(capsys, tmp_path: Path) -> None:
         "place",
         "--scene",
         "my_kitchen",
-        "--objects",
+        "--per-image",
         "2",
         "--out",
         str(tmp_path / "out"),
@@ -233,7 +233,7 @@ def test_place_works_on_every_built_in_scene(capsys, tmp_path: Path, scene_id: s
         "place",
         "--scene",
         scene_id,
-        "--objects",
+        "--per-image",
         "5",
         "--assets",
         "soda_can,mug,cereal_box,bowl,bottle",
@@ -264,3 +264,23 @@ def test_planes_writes_a_summary_and_a_picture(capsys, tmp_path: Path) -> None:
     scene = cv2.imread(str(DEMO.parent / "demo_shelf_0001" / "color.png"))
     changed = np.any(picture != scene, axis=-1).mean()
     assert picture.shape == (480, 640, 3) and 0.2 < changed < 0.9
+
+
+@pytest.mark.parametrize(
+    "command, old, new",
+    [
+        ("place", "--objects", "--per-image"),
+        ("compare", "--objects", "--per-image"),
+        ("compare", "--n", "--images"),
+        ("generate", "--objects", "--assets"),
+        ("generate", "--n", "--images"),
+    ],
+)
+def test_an_old_option_spelling_names_the_new_one_in_one_line(
+    capsys, tmp_path: Path, command: str, old: str, new: str
+) -> None:
+    scene = ["--scenes" if command == "generate" else "--scene", "demo_shelf_0001"]
+    code, out, err = run_cli(capsys, command, *scene, old, "3", "--out", str(tmp_path / "out"))
+    assert code == 2 and out == "" and err.count("\n") == 1
+    assert f"{old} is now {new}" in err, err
+    assert not (tmp_path / "out").exists()

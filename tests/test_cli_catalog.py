@@ -153,7 +153,7 @@ def test_imported_mesh_and_crop_are_placed(capsys, realdata: Path, data: Path, t
         "place",
         "--scene",
         "demo_kitchen_0001",
-        "--objects",
+        "--per-image",
         "4",
         "--assets",
         "ycb_banana,honey_bunches,mug",

@@ -27,7 +27,7 @@ def report(tmp_path_factory) -> Path:
     from scene3d.cli import main
 
     out = tmp_path_factory.mktemp("compare") / "out"
-    args = ["compare", "--scene", "demo_kitchen_0001", "--n", "3", "--objects", "4", "--out", str(out)]
+    args = ["compare", "--scene", "demo_kitchen_0001", "--images", "3", "--per-image", "4", "--out", str(out)]
     assert main(args) == 0
     return out
 

@@ -43,7 +43,7 @@ JOB = JobConfig(
     formats=("coco", "bop"),
 )
 ARGS = [
-    "generate", "--scenes", "demo_kitchen_0001", "--objects", "soda_can,mug", "--n", "6",
+    "generate", "--scenes", "demo_kitchen_0001", "--assets", "soda_can,mug", "--images", "6",
     "--per-image", "3", "--seed", "21", "--formats", "coco,bop",
 ]  # fmt: skip
 

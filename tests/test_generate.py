@@ -88,7 +88,9 @@ def test_yaml_config_and_command_line_overrides(tmp_path: Path, capsys) -> None:
     config = tmp_path / "job.yaml"
     config.write_text("scenes: [demo_shelf_0001]\nassets: bottle\nimages: 2\nobjects_per_image: 2\nseed: 4\n")
     out = tmp_path / "out"
-    code, printed, _ = run_cli(capsys, "generate", "--config", str(config), "--n", "1", "--out", str(out))
+    code, printed, _ = run_cli(
+        capsys, "generate", "--config", str(config), "--images", "1", "--out", str(out)
+    )
     assert code == 0 and "wrote 1 composite(s)" in printed
     job = json.loads((out / "manifest.json").read_text())["config"]
     assert (job["images"], job["seed"], job["assets"], job["objects_per_image"]) == (1, 4, ["bottle"], 2)
@@ -118,7 +120,7 @@ def test_bad_config_files_get_one_line(tmp_path: Path, capsys, text: str, messag
 
 def test_an_unfinished_job_needs_resume_and_the_same_config(tmp_path: Path, capsys) -> None:
     out = tmp_path / "out"
-    args = ["generate", "--scenes", "demo_shelf_0001", "--n", "2", "--out", str(out)]
+    args = ["generate", "--scenes", "demo_shelf_0001", "--images", "2", "--out", str(out)]
     assert run_cli(capsys, *args)[0] == 0
     (out / "manifest.json").unlink()
     code, _, err = run_cli(capsys, *args)
@@ -132,8 +134,8 @@ def test_an_unfinished_job_needs_resume_and_the_same_config(tmp_path: Path, caps
 def command(out: Path, *extra: str) -> list[str]:
     return [
         sys.executable, "-m", "scene3d", "generate",
-        "--scenes", ",".join(JOB.scenes), "--objects", ",".join(JOB.assets),
-        "--n", str(JOB.images), "--per-image", str(JOB.objects_per_image), "--seed", str(JOB.seed),
+        "--scenes", ",".join(JOB.scenes), "--assets", ",".join(JOB.assets),
+        "--images", str(JOB.images), "--per-image", str(JOB.objects_per_image), "--seed", str(JOB.seed),
         "--formats", ",".join(JOB.formats), "--out", str(out), *extra,
     ]  # fmt: skip
 

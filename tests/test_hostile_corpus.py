@@ -32,7 +32,7 @@ from tests_support import FullDisk, assert_same_tree, run_cli, serve_bytes, tree
 
 SHELF = assets_dir() / "scenes" / "demo_shelf_0001"
 OFFICE = assets_dir() / "scenes" / "demo_office_0001"
-JOB = ["--objects", "soda_can", "--n", "2", "--per-image", "1", "--seed", "3", "--no-previews"]
+JOB = ["--assets", "soda_can", "--images", "2", "--per-image", "1", "--seed", "3", "--no-previews"]
 """A small job on whatever --scenes names: two images of one can each."""
 
 
@@ -623,7 +623,7 @@ def test_wrong_input_is_refused_in_one_line(capsys, tmp_path: Path, name: str) -
 def test_any_category_reads_back_from_data_yaml_as_itself(capsys, tmp_path: Path, category: str) -> None:
     assert run_cli(capsys, *crop_import(tmp_path, "0.2", category))[0] == 0
     out = tmp_path / "out"
-    job = ["generate", "--scenes", "demo_shelf_0001", "--objects", "crop", "--n", "1", "--per-image", "1"]
+    job = ["generate", "--scenes", "demo_shelf_0001", "--assets", "crop", "--images", "1", "--per-image", "1"]
     code, _, err = run_cli(capsys, *data_args(tmp_path), *job, "--formats", "yolo", "--out", str(out))
     assert code == 0, err
     assert yaml.safe_load((out / "data.yaml").read_text())["names"] == {0: category}

@@ -129,7 +129,7 @@ def test_bigbird_photographs_import_as_one_multi_view_sprite(capsys, tmp_path, r
                 height_m * crop[..., 3].any(axis=1).sum() / lowest, rel=0.02
             )
     out = tmp_path / "out"
-    args = ["place", "--scene", "demo_kitchen_0001", "--objects", "3", "--assets", "honey_bunches"]
+    args = ["place", "--scene", "demo_kitchen_0001", "--per-image", "3", "--assets", "honey_bunches"]
     code, _, err = run_cli(capsys, *data, *args, "--images", "1", "--no-compare", "--out", str(out))
     assert code == 0, err
     coco = json.loads((out / "coco.json").read_text())

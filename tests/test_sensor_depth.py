@@ -119,7 +119,16 @@ def test_no_sensor_depth_writes_the_exact_object_depth(capsys, tmp_path) -> None
     depths, instances = {}, {}
     for exact in (False, True):
         out = tmp_path / str(exact)
-        args = ["place", "--scene", "demo_kitchen_0001", "--objects", "4", "--no-compare", "--out", str(out)]
+        args = [
+            "place",
+            "--scene",
+            "demo_kitchen_0001",
+            "--per-image",
+            "4",
+            "--no-compare",
+            "--out",
+            str(out),
+        ]
         code, _, err = run_cli(capsys, *args, *(["--no-sensor-depth"] if exact else []))
         assert code == 0, err
         assert json.loads((out / "job.json").read_text())["config"]["sensor_depth"] is (not exact)

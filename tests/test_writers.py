@@ -31,7 +31,7 @@ def dataset(tmp_path_factory) -> Path:
             "place",
             "--scene",
             "demo_shelf_0001",
-            "--objects",
+            "--per-image",
             "5",
             "--images",
             "2",

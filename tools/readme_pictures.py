@@ -21,7 +21,7 @@ import numpy as np
 
 from scene3d.cli import main as scene3d
 
-DEMO_ARGS = ["--objects", "6", "--assets", "soda_can,mug,cereal_box,bowl,bottle"]
+DEMO_ARGS = ["--per-image", "6", "--assets", "soda_can,mug,cereal_box,bowl,bottle"]
 DEMO_SEED = "31"
 ROOMS = ("dining", "office", "shelf", "kitchen")
 COMPARE_IMAGES = 20
@@ -80,7 +80,15 @@ def main() -> None:
         )
         compare_out = Path(temp) / "compare"
         variants = "RP-SI-RS,RP-SI-SS,RP-BL-RS,RP-BL-SS,SP-SI-RS,SP-SI-SS,SP-BL-RS,SP-BL-SS,SP-BL-SF"
-        command = ["compare", "--scene", "demo_kitchen_0001", "--n", str(COMPARE_IMAGES), "--objects", "4"]
+        command = [
+            "compare",
+            "--scene",
+            "demo_kitchen_0001",
+            "--images",
+            str(COMPARE_IMAGES),
+            "--per-image",
+            "4",
+        ]
         if scene3d([*command, "--variants", variants, "--seed", "1", "--out", str(compare_out)]) != 0:
             sys.exit("scene3d compare failed")
         shown = [cv2.imread(str(compare_out / m / "previews" / "000000.jpg")) for m in COMPARE_SHOWN]

@@ -122,7 +122,7 @@ def main() -> None:
         for scene_id, assets in SCENES.items():
             out = work / f"out_{scene_id}"
             run(
-                "--data-dir", str(data), "place", "--scene", scene_id, "--assets", assets, "--objects", "5",
+                "--data-dir", str(data), "place", "--scene", scene_id, "--assets", assets, "--per-image", "5",
                 "--seed", str(args.seed), "--out", str(out),
             )  # fmt: skip
             tiles.append(
