@@ -41,7 +41,7 @@ from scene3d.baseline import (
     object_views,
     paste_composite,
 )
-from scene3d.compose import BLENDERS, OcclusionParams
+from scene3d.compose import OcclusionParams
 from scene3d.composite import Composite
 from scene3d.io.files import json_bytes, write_bytes_atomic
 from scene3d.objects import ObjectAsset
@@ -163,11 +163,17 @@ def compare(
     out: Path,
     params: CompositeParams = CompositeParams(),
 ) -> list[MethodMetrics]:
-    """Run the 3D compositor and each 2D variant; write each method's dataset under ``out``
-    (``out/3D``, ``out/SP-BL-SS``, ...), ``out/comparison.json`` and ``out/report.html``."""
+    """Run the 3D compositor (blended as ``params.blend`` says) and each 2D variant (Poisson or
+    plain paste as the variant says; ``params.max_overlap`` as their overlap cap if set); write
+    each method's dataset under ``out`` (``out/3D``, ``out/SP-BL-SS``, ...),
+    ``out/comparison.json`` and ``out/report.html``."""
     spec = DatasetSpec.for_assets(assets, (scene.scene_id,))
     params = replace(params, sensor_depth=False)  # the yardstick is the geometry, not the sensor
     prepared = prepare_scene(scene, geometry, params)
+    # the 2D methods keep the paper's 40% overlap cap unless the comparison sets one for all
+    paste_params = (
+        PasteParams() if params.max_overlap is None else PasteParams(max_overlap=params.max_overlap)
+    )
     views = {a.name: object_views(a, renderer) for a in assets}
     for asset in assets:
         _ = asset.resting_poses  # computed once per asset: keep it out of the timings
@@ -180,7 +186,7 @@ def compare(
         start = time.perf_counter()
         composite = make_composite(
             scene, geometry, assets, objects_per_image, np.random.default_rng(rng_seed), renderer,
-            BLENDERS["feather"](), params, prepared, order,
+            None, params, prepared, order,
         )  # fmt: skip
         seconds = time.perf_counter() - start
         bases = []
@@ -194,7 +200,7 @@ def compare(
             start = time.perf_counter()
             pasted = paste_composite(
                 scene, masks, kinds, [views[a.name] for a in order], variant,
-                np.random.default_rng(rng_seed), PasteParams(),
+                np.random.default_rng(rng_seed), paste_params,
             )  # fmt: skip
             seconds = time.perf_counter() - start
             bases = [

@@ -167,6 +167,7 @@ class JobConfig:
             colour_match=self.colour_match,
             shadows=ShadowParams(strength=self.shadow_strength),
             sensor=SensorParams() if self.sensor_effects else None,
+            blend=self.blend,
             sensor_depth=self.sensor_depth,
             min_visib_fract=self.min_visib_fract,
             max_overlap=self.max_overlap,
@@ -317,7 +318,7 @@ class _Worker:
                 self.config.objects_per_image,
                 rng,
                 self.renderer,
-                BLENDERS[self.config.blend](),
+                None,
                 self.params,
                 prepared.preparation,
             )

@@ -26,8 +26,8 @@ from scene3d.appearance import (
 )
 from scene3d.camera import Intrinsics
 from scene3d.compose import (
+    BLENDERS,
     Blender,
-    FeatherBlender,
     Layer,
     OcclusionParams,
     OcclusionReference,
@@ -114,6 +114,7 @@ class CompositeParams:
         colour_match: strength of :func:`scene3d.appearance.match_colour` (0 = off).
         shadows: contact shadows (strength 0 = off).
         sensor: blur and noise matched to the background, or None for none.
+        blend: how the objects are blended in, a key of scene3d.compose.BLENDERS.
         sensor_depth: the objects' depth read as the scene's depth sensor would (noise,
             quantisation, holes; see scene3d.sensor) rather than exact; annotations stay exact.
         min_visib_fract: an object less visible than this (counting the part beyond the
@@ -131,6 +132,7 @@ class CompositeParams:
     colour_match: float = 0.3
     shadows: ShadowParams = field(default_factory=ShadowParams)
     sensor: SensorParams | None = field(default_factory=SensorParams)
+    blend: str = "feather"
     sensor_depth: bool = True
     min_visib_fract: float = 0.1
     max_overlap: float | None = None
@@ -325,7 +327,7 @@ def make_composite(
     count: int,
     rng: np.random.Generator,
     renderer: Renderer,
-    blender: Blender = FeatherBlender(),
+    blender: Blender | None = None,
     params: CompositeParams = CompositeParams(),
     prepared: ScenePreparation | None = None,
     order: list[ObjectAsset] | None = None,
@@ -334,10 +336,12 @@ def make_composite(
 
     ``prepared`` is the scene's preparation under ``params`` (made here if not given;
     pass it to reuse it across images). Objects are drawn uniformly from ``assets``,
-    or, with ``order`` (``count`` assets), are those in that order.
+    or, with ``order`` (``count`` assets), are those in that order. ``blender`` replaces the
+    one ``params.blend`` names.
     """
     if prepared is None:
         prepared = prepare_scene(scene, geometry, params)
+    blender = BLENDERS[params.blend]() if blender is None else blender
     lighting = Lighting(key_direction=tuple(geometry.gravity.down), key_intensity=params.lighting_intensity)
     refusals: Counter[str] = Counter()
     objects, reason = _accepted_objects(

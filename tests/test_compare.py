@@ -113,3 +113,28 @@ def test_on_the_real_table_the_2d_baseline_violates_and_3d_does_not(
     assert (ours.depth_order_violation_share, ours.support_violation_share) == (0.0, 0.0)
     assert random.support_violation_share > best.support_violation_share
     assert random.depth_order_violation_share > 0.05
+
+
+@pytest.mark.slow
+def test_the_comparison_uses_the_blend_and_the_overlap_cap_it_is_given(capsys, tmp_path: Path) -> None:
+    """``--blend poisson`` changes the 3D images (not the 2D ones, whose blend is their variant's),
+    and ``--max-overlap 0`` caps the 2D pastes too: no pasted object hides part of another."""
+    base = ["compare", "--scene", "demo_kitchen_0001", "--images", "2", "--per-image", "6", "--seed", "4"]
+    outs = {}
+    for name, extra in {
+        "feather": [],
+        "poisson": ["--blend", "poisson"],
+        "apart": ["--max-overlap", "0"],
+    }.items():
+        outs[name] = tmp_path / name
+        code, _, err = run_cli(capsys, *base, *extra, "--out", str(outs[name]))
+        assert code == 0, err
+    image = "images/000000.png"
+    assert (outs["feather"] / "3D" / image).read_bytes() != (outs["poisson"] / "3D" / image).read_bytes()
+    assert (outs["feather"] / "SP-BL-SS" / image).read_bytes() == (
+        outs["poisson"] / "SP-BL-SS" / image
+    ).read_bytes()
+    capped = json.loads((outs["apart"] / "SP-BL-SS" / "coco.json").read_text())["annotations"]
+    assert capped and all(a["visib_fract"] == 1.0 for a in capped)
+    default = json.loads((outs["feather"] / "SP-BL-SS" / "coco.json").read_text())["annotations"]
+    assert any(a["visib_fract"] < 1.0 for a in default)  # the paper's 40% cap lets pastes overlap
