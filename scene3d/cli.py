@@ -325,9 +325,9 @@ def _add_train(commands) -> None:
     evaluate.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
     experiment = commands.add_parser(
         "experiment",
-        help="the paper's protocols (synthetic -> test, + X% real, synthetic -> synthetic) and table",
+        help="the paper's protocols (synthetic -> test, + X%% real, synthetic -> synthetic) and table",
     )
-    experiment.add_argument("--config", type=_path, required=True, help="experiment YAML (see README)")
+    experiment.add_argument("--config", type=_path, required=True, help="experiment YAML (see docs/experiments.md)")
     experiment.add_argument(
         "--out", type=_path, required=True, help="folder for the models, results.json, table.md"
     )

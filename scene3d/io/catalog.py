@@ -44,9 +44,10 @@ SCENE_MEMBERS = ("color", "depth", "labels")
 
 
 def assets_dir() -> Path:
-    """The repository's ``assets/`` folder (``$SCENE3D_ASSETS`` overrides it)."""
+    """The built-in assets: ``scene3d/assets`` (in a clone a link to the repository's ``assets/``,
+    in an installed wheel a copy of its scenes); ``$SCENE3D_ASSETS`` overrides it."""
     override = os.environ.get("SCENE3D_ASSETS")
-    return Path(override) if override else Path(__file__).resolve().parents[2] / "assets"
+    return Path(override) if override else (Path(__file__).resolve().parents[1] / "assets").resolve()
 
 
 def data_dir(explicit: Path | None = None) -> Path:
