@@ -327,7 +327,9 @@ def _add_train(commands) -> None:
         "experiment",
         help="the paper's protocols (synthetic -> test, + X%% real, synthetic -> synthetic) and table",
     )
-    experiment.add_argument("--config", type=_path, required=True, help="experiment YAML (see docs/experiments.md)")
+    experiment.add_argument(
+        "--config", type=_path, required=True, help="experiment YAML (see docs/experiments.md)"
+    )
     experiment.add_argument(
         "--out", type=_path, required=True, help="folder for the models, results.json, table.md"
     )

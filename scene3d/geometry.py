@@ -147,8 +147,34 @@ class Gravity:
     given_down: np.ndarray | None = None
 
 
+class PlaneCoordinates:
+    """Coordinates on a plane, for a record with ``normal`` (3,), ``offset_m``, ``origin_m`` (3,)
+    and in-plane axes ``axis_u``, ``axis_v`` (3,): ``normal . x + offset_m`` is a point's height
+    above the plane, ``(u, v)`` its position along the axes from the origin, metres."""
+
+    normal: np.ndarray
+    offset_m: float
+    origin_m: np.ndarray
+    axis_u: np.ndarray
+    axis_v: np.ndarray
+
+    def to_plane_uv(self, points_m: np.ndarray) -> np.ndarray:
+        """Plane coordinates (..., 2) of points (..., 3), metres."""
+        rel = points_m - self.origin_m
+        return np.stack([rel @ self.axis_u, rel @ self.axis_v], axis=-1)
+
+    def from_plane_uv(self, uv_m: np.ndarray) -> np.ndarray:
+        """Points (..., 3) on the plane at plane coordinates (..., 2)."""
+        uv_m = np.asarray(uv_m, dtype=np.float64)
+        return self.origin_m + uv_m[..., :1] * self.axis_u + uv_m[..., 1:2] * self.axis_v
+
+    def height_m(self, points_m: np.ndarray) -> np.ndarray:
+        """Signed height (...,) of points (..., 3) above the plane."""
+        return points_m @ self.normal + self.offset_m
+
+
 @dataclass(frozen=True, eq=False)
-class SupportSurface:
+class SupportSurface(PlaneCoordinates):
     """A horizontal surface objects may stand on.
 
     Attributes:
@@ -194,24 +220,10 @@ class SupportSurface:
         """The surface as a shapely polygon in plane coordinates (metres)."""
         return Polygon(self.polygon_uv_m, list(self.holes_uv_m))
 
-    def to_plane_uv(self, points_m: np.ndarray) -> np.ndarray:
-        """Plane coordinates (..., 2) of camera-frame points (..., 3), metres."""
-        rel = points_m - self.origin_m
-        return np.stack([rel @ self.axis_u, rel @ self.axis_v], axis=-1)
-
-    def from_plane_uv(self, uv_m: np.ndarray) -> np.ndarray:
-        """Camera-frame points (..., 3) on the plane at plane coordinates (..., 2)."""
-        uv_m = np.asarray(uv_m, dtype=np.float64)
-        return self.origin_m + uv_m[..., :1] * self.axis_u + uv_m[..., 1:2] * self.axis_v
-
     def pixels_on_plane_m(self, pixels_uv: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
         """Camera-frame points (N, 3) where the rays through pixel centres (N, 2) (u = column)
         meet the plane."""
         return _rays_to_plane(intrinsics, np.asarray(pixels_uv, dtype=np.float64), self.normal, self.offset_m)
-
-    def height_m(self, points_m: np.ndarray) -> np.ndarray:
-        """Signed height (...,) of camera-frame points (..., 3) above the plane."""
-        return points_m @ self.normal + self.offset_m
 
 
 def scene_points(scene: Scene) -> tuple[np.ndarray, np.ndarray]:

@@ -18,7 +18,7 @@ import shapely
 from scipy.spatial import cKDTree
 from shapely.geometry import Polygon
 
-from scene3d.geometry import SupportSurface
+from scene3d.geometry import PlaneCoordinates, SupportSurface
 from scene3d.objects import ObjectAsset, RestingPose
 from scene3d.scene import Scene
 from scene3d.sensor import depth_noise_sigma_m
@@ -100,7 +100,7 @@ def facing_yaw(surface: SupportSurface, base_uv_m: np.ndarray) -> float:
     return float(np.arctan2(toward[0], -toward[1]))
 
 
-def upright_pose(surface: SupportSurface, base_uv_m: np.ndarray, yaw_rad: float) -> np.ndarray:
+def upright_pose(surface: PlaneCoordinates, base_uv_m: np.ndarray, yaw_rad: float) -> np.ndarray:
     """Camera-from-object 4x4 pose standing an object on ``surface`` at ``base_uv_m``."""
     x_axis = np.cos(yaw_rad) * surface.axis_u + np.sin(yaw_rad) * surface.axis_v
     pose = np.eye(4)
@@ -324,25 +324,25 @@ def choose_rest(asset: ObjectAsset, rng: np.random.Generator, upright_probabilit
     return poses[1 + int(rng.choice(len(weights), p=weights / weights.sum()))]
 
 
-def _collides(
-    space: PlacementSpace,
-    other: Placement,
-    surface: SupportSurface,
+def cylinders_meet(
+    surface: PlaneCoordinates,
     base_m: np.ndarray,
     radius_m: float,
     height_m: float,
+    other_base_m: np.ndarray,
+    other_radius_m: float,
+    other_height_m: float,
     margin_m: float,
 ) -> bool:
-    """Whether an object standing on ``surface`` at ``base_m`` (camera frame), within the
-    upright cylinder of ``radius_m`` and ``height_m``, would meet ``other``'s cylinder
-    (each kept ``margin_m`` apart), on the same surface or another one."""
-    other_base = space.surfaces[other.surface_index].from_plane_uv(other.base_uv_m)
-    rise = float(surface.height_m(other_base))
-    if rise >= height_m + margin_m or rise + other.height_m <= -margin_m:
+    """Whether an upright cylinder (``radius_m``, ``height_m``) standing on ``surface`` at
+    ``base_m`` meets another standing at ``other_base_m`` (on the same surface or another
+    level one), each kept ``margin_m`` apart; heights along the surface's normal, metres."""
+    rise = float(surface.height_m(other_base_m))
+    if rise >= height_m + margin_m or rise + other_height_m <= -margin_m:
         return False
-    across = other_base - base_m
+    across = other_base_m - base_m
     across = across - (across @ surface.normal) * surface.normal
-    return bool(np.linalg.norm(across) < radius_m + other.footprint_radius_m + margin_m)
+    return bool(np.linalg.norm(across) < radius_m + other_radius_m + margin_m)
 
 
 def place_asset(
@@ -397,7 +397,16 @@ def place_asset(
             continue
         base = surface.from_plane_uv(uv)
         if any(
-            _collides(space, other, surface, base, reach, standing.height_m, params.margin_m)
+            cylinders_meet(
+                surface,
+                base,
+                reach,
+                standing.height_m,
+                space.surfaces[other.surface_index].from_plane_uv(other.base_uv_m),
+                other.footprint_radius_m,
+                other.height_m,
+                params.margin_m,
+            )
             for other in placed
         ):
             continue

@@ -43,6 +43,7 @@ from scene3d.composite import Composite
 from scene3d.errors import InputError
 from scene3d.geometry import (
     Gravity,
+    PlaneCoordinates,
     PlaneParams,
     SupportSurface,
     estimate_gravity,
@@ -63,7 +64,7 @@ from scene3d.pipeline import (
     render_object,
     visible_instance_map,
 )
-from scene3d.placement import Placement, choose_rest, disc_points
+from scene3d.placement import Placement, choose_rest, cylinders_meet, disc_points, upright_pose
 from scene3d.render import Lighting, Renderer
 from scene3d.scene import Scene
 from scene3d.sensor import DepthSensor, depth_noise_sigma_m, measure_depth_sensor
@@ -162,7 +163,7 @@ def pose_disagreement_m(
 
 
 @dataclass(frozen=True, eq=False)
-class WorldSurface:
+class WorldSurface(PlaneCoordinates):
     """A level support surface in the world frame.
 
     Attributes:
@@ -185,17 +186,6 @@ class WorldSurface:
     label: str | None
     height_above_floor_m: float | None
     frames: tuple[int, ...]
-
-    def to_plane_uv(self, points_m: np.ndarray) -> np.ndarray:
-        rel = points_m - self.origin_m
-        return np.stack([rel @ self.axis_u, rel @ self.axis_v], axis=-1)
-
-    def from_plane_uv(self, uv_m: np.ndarray) -> np.ndarray:
-        uv_m = np.asarray(uv_m, dtype=np.float64)
-        return self.origin_m + uv_m[..., :1] * self.axis_u + uv_m[..., 1:2] * self.axis_v
-
-    def height_m(self, points_m: np.ndarray) -> np.ndarray:
-        return points_m @ self.normal + self.offset_m
 
 
 @dataclass(frozen=True, eq=False)
@@ -407,39 +397,25 @@ def place_in_world(
             if np.any(near & (heights > params.clearance_m) & (heights < rest.height_m + params.margin_m)):
                 continue
             if any(
-                _meets(other, targets, surface, base, radius, rest.height_m, params.margin_m)
+                cylinders_meet(
+                    surface,
+                    base,
+                    radius,
+                    rest.height_m,
+                    targets[other.surface_index].from_plane_uv(other.base_uv_m),
+                    other.footprint_radius_m,
+                    other.height_m,
+                    params.margin_m,
+                )
                 for other in placed
             ):
                 continue
-            yaw = float(rng.uniform(0.0, 2.0 * np.pi))
-            x_axis = np.cos(yaw) * surface.axis_u + np.sin(yaw) * surface.axis_v
-            stand = np.eye(4)
-            stand[:3, :3] = np.stack([x_axis, np.cross(surface.normal, x_axis), surface.normal], axis=1)
-            stand[:3, 3] = base
+            stand = upright_pose(surface, uv, float(rng.uniform(0.0, 2.0 * np.pi)))
             placed.append(
                 WorldObject(asset, stand @ rest.transform, index, uv, rest.footprint_radius_m, rest.height_m)
             )
             break
     return placed
-
-
-def _meets(
-    other: WorldObject,
-    targets: tuple[WorldSurface, ...],
-    surface: WorldSurface,
-    base_m: np.ndarray,
-    radius_m: float,
-    height_m: float,
-    margin_m: float,
-) -> bool:
-    """Whether an upright cylinder (``radius_m``, ``height_m``) at ``base_m`` meets ``other``'s."""
-    other_base = targets[other.surface_index].from_plane_uv(other.base_uv_m)
-    rise = float(surface.height_m(other_base))
-    if rise >= height_m + margin_m or rise + other.height_m <= -margin_m:
-        return False
-    across = other_base - base_m
-    across = across - (across @ surface.normal) * surface.normal
-    return bool(np.linalg.norm(across) < radius_m + other.footprint_radius_m + margin_m)
 
 
 def frame_placements(objects: list[WorldObject], camera_from_world: np.ndarray) -> list[Placement]:
