@@ -102,7 +102,7 @@ class PlaneParams:
     max_roll_deg: float = 30.0
     steep_prior: float = 0.5
     steep_pitch_deg: float = 60.0
-    steep_max_distance_m: float = 2.0
+    steep_max_distance_m: float = 1.5
     known_refine_deg: float = 4.0
     min_area_m2: float = 0.1
     min_pixels: int = 400

@@ -77,8 +77,12 @@ def test_depth_output_is_millimetres_with_objects_in_it(demo_out: Path) -> None:
     scene_depth = cv2.imread(str(DEMO / "depth.png"), cv2.IMREAD_UNCHANGED)
     depth = cv2.imread(str(demo_out / "depth" / "000000.png"), cv2.IMREAD_UNCHANGED)
     instances = cv2.imread(str(demo_out / "instances" / "000000.png"), cv2.IMREAD_UNCHANGED)
-    np.testing.assert_array_equal(depth[instances == 0], scene_depth[instances == 0])
-    assert np.all(depth[instances > 0] > 300)
+    objects = instances > 0
+    assert (depth[objects] > 300).mean() > 0.8  # read with the sensor's dropouts on the objects
+    # elsewhere the scene's depth, but for the projector's shadow: holes a few pixels beside objects
+    beside = cv2.dilate(objects.astype(np.uint8), np.ones((31, 31), np.uint8)) > 0
+    changed = (depth != scene_depth) & ~objects
+    assert not (changed & ~beside).any() and np.all(depth[changed] == 0)
 
 
 MEASURED = {"compare/timing.json", "compare/timing.html"}
@@ -151,7 +155,7 @@ def test_unknown_nyu_scene_says_how_to_import(capsys, tmp_path: Path) -> None:
     assert not (tmp_path / "out").exists()
 
 
-def test_scene_without_support_surface(capsys, tmp_path: Path) -> None:
+def test_a_scene_with_no_floor_or_table_names_gravity_and_the_fix(capsys, tmp_path: Path) -> None:
     wall_only, _ = room_frame(pitch_deg=-10)  # looking up at the walls: no floor, no table in view
     visible = Scene("walls", wall_only.rgb, wall_only.depth_m, wall_only.intrinsics)
     write_scene_folder(visible, tmp_path / "walls")
@@ -159,7 +163,8 @@ def test_scene_without_support_surface(capsys, tmp_path: Path) -> None:
         capsys, "place", "--scene", str(tmp_path / "walls"), "--out", str(tmp_path / "out")
     )
     assert code == 2
-    assert err.count("\n") == 1 and "walls: no support surface found" in err
+    assert err.count("\n") == 1 and "walls: gravity could not be estimated" in err
+    assert "give 'gravity'" in err
     assert not (tmp_path / "out").exists()
 
 
@@ -251,7 +256,7 @@ def test_planes_writes_a_summary_and_a_picture(capsys, tmp_path: Path) -> None:
     code, stdout, _ = run_cli(capsys, "planes", "--scene", "demo_shelf_0001", "--out", str(out))
     assert code == 0 and "shelves" in stdout
     summary = json.loads((out / "planes.json").read_text())
-    assert summary["gravity"]["source"] == "known"
+    assert summary["gravity"]["source"] == "known, refined on the level planes"
     kinds = {(s["kind"], s["label"]) for s in summary["surfaces"]}
     assert ("floor", "floor") in kinds and ("elevated", "shelves") in kinds
     boards = sorted(s["height_above_floor_m"] for s in summary["surfaces"] if s["label"] == "shelves")

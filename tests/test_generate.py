@@ -73,14 +73,16 @@ def test_a_scene_without_support_is_skipped_with_its_reason(tmp_path: Path) -> N
     summary = generate(config, tmp_path / "out")
     assert summary["images_per_scene"] == {"demo_shelf_0001": 2}
     assert list(summary["scenes_skipped"]) == ["bare_wall"]
-    assert "no support surface found" in summary["scenes_skipped"]["bare_wall"]
+    assert (
+        "gravity could not be estimated" in summary["scenes_skipped"]["bare_wall"]
+    )  # a wall 2 m ahead is no desk below
 
 
 def test_only_unusable_scenes_is_an_error_and_writes_nothing(tmp_path: Path, capsys) -> None:
     wall = wall_only_scene(tmp_path / "wall")
     code, _, err = run_cli(capsys, "generate", "--scenes", str(wall), "--out", str(tmp_path / "out"))
     assert code == 2
-    assert err.count("\n") == 1 and f"{wall}: no support surface found" in err
+    assert err.count("\n") == 1 and f"{wall}: gravity could not be estimated" in err
     assert not (tmp_path / "out").exists()
 
 
