@@ -24,11 +24,13 @@ __version__ = "0.1.0"
 _FACADE = {
     "load_scene": "scene3d.io.catalog",
     "load_objects": "scene3d.io.catalog",
-    "analyse_scene": "scene3d.pipeline",
+    "analyse_scene": "scene3d.geometry",
     "prepare_scene": "scene3d.pipeline",
     "make_composite": "scene3d.pipeline",
     "CompositeParams": "scene3d.pipeline",
     "PyrenderRenderer": "scene3d.render",
+    "JobConfig": "scene3d.jobs.generate",
+    "generate": "scene3d.jobs.generate",
 }
 __all__ = sorted(_FACADE)
 

@@ -14,6 +14,7 @@ import cv2
 import numpy as np
 
 from scene3d.compose import Layer
+from scene3d.placement import Placement, PlacementSpace
 
 
 def _grown(box: tuple[slice, slice], margin_px: int, shape: tuple[int, ...]) -> tuple[slice, slice]:
@@ -266,3 +267,36 @@ def match_sensor(
             rgb[box] = np.clip(rgb[box] + noise, 0.0, 1.0)
         matched.append(Layer(rgb.astype(np.float32), alpha.astype(np.float32), layer.origin_xy))
     return matched
+
+
+FOOTPRINT_OUTLINE_TOLERANCE_M = 0.002
+"""Footprint outlines for contact shadows are simplified to this many metres."""
+
+
+def footprint_outline(hull: np.ndarray, tolerance_m: float = FOOTPRINT_OUTLINE_TOLERANCE_M) -> np.ndarray:
+    """Vertices (M, 2) float64 of a cv2 convex hull (M0, 1, 2) simplified to ``tolerance_m``."""
+    return cv2.approxPolyDP(hull, tolerance_m, closed=True)[:, 0, :].astype(np.float64)
+
+
+def contact_shadowed(
+    background_rgb: np.ndarray, space: PlacementSpace, placements: list[Placement], params: ShadowParams
+) -> np.ndarray:
+    """The background (H, W, 3) uint8 darkened by the placed objects' contact shadows on the
+    surfaces of the planes they stand on (every piece of the plane, so a shadow crosses their
+    borders)."""
+    light = np.ones(background_rgb.shape[0] * background_rgb.shape[1], np.float32)
+    for placement in placements:
+        for index in space.same_plane[placement.surface_index]:
+            uv = space.surfaces[index].to_plane_uv(placement.vertices_m).astype(np.float32)
+            near, factor = shadow_factors(
+                space.pixel_uv_m[index],
+                footprint_outline(cv2.convexHull(uv)),
+                params.falloff_m(placement.footprint_radius_m),
+                params.strength,
+            )
+            light[space.pixel_indices[index][near]] *= factor
+    shaded = np.flatnonzero(light < 1.0)
+    result = background_rgb.copy()
+    flat = result.reshape(-1, 3)
+    flat[shaded] = np.clip(np.round(flat[shaded] * light[shaded, None]), 0, 255)
+    return result

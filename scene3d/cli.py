@@ -21,25 +21,16 @@ from typing import NoReturn
 import numpy as np
 
 from scene3d import __version__
-from scene3d.baseline import PAPER_VARIANTS, Variant, parse_variant
-from scene3d.compare import compare
+from scene3d.baseline.compare import compare
+from scene3d.baseline.paste import PAPER_VARIANTS, Variant, parse_variant
 from scene3d.compose import BLENDERS, HolePolicy
 from scene3d.detection.backends import MODELS
 from scene3d.detection.data import AugmentParams
 from scene3d.detection.evaluate import run_evaluation
 from scene3d.detection.experiment import difference_markdown, read_experiment, run_experiment, table_markdown
 from scene3d.detection.train import TrainParams, run_training
-from scene3d.engines import ENGINES
 from scene3d.errors import STOP_SIGNALS, InputError, Interrupted, JobError, Scene3dError, one_line
-from scene3d.generate import (
-    JobConfig,
-    expand_scenes,
-    generate,
-    input_folders,
-    make_config,
-    read_config,
-    writes_in_place,
-)
+from scene3d.geometry import analyse_scene
 from scene3d.io import catalog, nyu_labeled
 from scene3d.io.fetch import NYU_LABELED_URL, download
 from scene3d.io.files import check_apart, check_output_dir, json_bytes, staged_dir, write_member
@@ -48,13 +39,22 @@ from scene3d.io.nyu_raw import read_nyu_raw
 from scene3d.io.objects import UNITS_M, UP_AXES, import_crop, import_mesh, import_notes, import_views
 from scene3d.io.sunrgbd import frame_folders, read_sunrgbd_frame
 from scene3d.io.tum import TUM_INTRINSICS, read_tum_pair, read_tum_sequence
-from scene3d.pipeline import analyse_scene
+from scene3d.jobs.engines import ENGINES
+from scene3d.jobs.generate import (
+    JobConfig,
+    expand_scenes,
+    generate,
+    input_folders,
+    make_config,
+    read_config,
+    writes_in_place,
+)
+from scene3d.jobs.sequence import SequenceConfig, run_sequence
 from scene3d.placement import POSITIONS
 from scene3d.render import PyrenderRenderer
+from scene3d.reports.planes import draw_planes, planes_summary
 from scene3d.scene import Scene
-from scene3d.sequence_job import SequenceConfig, run_sequence
 from scene3d.writers.dataset import FORMATS
-from scene3d.writers.planes import draw_planes, planes_summary
 
 
 def _positive_int(text: str) -> int:

@@ -1,6 +1,6 @@
 """The Composite record: one synthetic image and its ground truth, shared by every stage after compose.
 
-The 3D compositor (scene3d.pipeline), the 2D baseline (scene3d.baseline) and the ray-traced test
+The 3D compositor (scene3d.pipeline), the 2D baseline (scene3d.baseline.paste) and the ray-traced test
 views (scene3d.synth.tabletop) make Composites; the writers (scene3d.writers) turn them into files.
 """
 
@@ -25,7 +25,7 @@ class Composite:
         instances: exclusive instance map, int32 (H, W); 0 = background, k + 1 = placement k.
         depth_m: scene depth with the visible objects in it, float32 (H, W), 0 = no reading.
         placements: every placed object: Placements, or for the 2D baseline
-            (scene3d.baseline) its Pastes.
+            (scene3d.baseline.paste) its Pastes.
         annotations: objects with at least one visible pixel.
         shortfall_reason: why fewer objects than asked were placed, else None.
         placement_refusals: candidate positions refused, by reason (beyond the depth range,

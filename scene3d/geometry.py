@@ -19,6 +19,7 @@ from scipy.spatial import cKDTree
 from shapely.geometry import Polygon
 
 from scene3d.camera import Intrinsics
+from scene3d.errors import InputError
 from scene3d.scene import Scene
 from scene3d.sensor import depth_noise_sigma_m
 
@@ -872,3 +873,44 @@ def placement_surfaces(
         and (s.height_above_floor_m is None or s.height_above_floor_m >= params.min_furniture_m)
     ]
     return furniture or surfaces
+
+
+@dataclass(frozen=True, eq=False)
+class SceneGeometry:
+    """What the geometry stage knows about a scene; computed once and reused per image.
+
+    ``planes`` are the RANSAC planes gravity was estimated from (none when it was known);
+    ``surfaces`` every support surface, ``targets`` those objects are placed on.
+    """
+
+    gravity: Gravity
+    planes: tuple[Plane, ...]
+    surfaces: tuple[SupportSurface, ...]
+    targets: tuple[SupportSurface, ...]
+
+
+def analyse_scene(scene: Scene, params: PlaneParams = PlaneParams()) -> SceneGeometry:
+    """Gravity, planes and support surfaces; InputError if no surface can carry objects."""
+    cloud = scene_cloud(scene)
+    planes = [] if scene.gravity is not None else extract_planes(cloud, params)
+    gravity = refine_gravity(cloud, estimate_gravity(scene, planes, params), params)
+    surfaces = support_surfaces(scene, cloud, gravity, params)
+    targets = placement_surfaces(surfaces, params)
+    if not targets:
+        raise InputError(scene.scene_id, _no_support_reason(gravity, params))
+    return SceneGeometry(gravity, tuple(planes), tuple(surfaces), tuple(targets))
+
+
+def _no_support_reason(gravity: Gravity, params: PlaneParams) -> str:
+    """Why a scene has no support surface, naming the likely cause and the fix."""
+    fix = "give 'gravity' (the down direction in the camera frame) in scene.json"
+    if gravity.source == "camera-prior":
+        return (
+            "gravity could not be estimated: no plane in the depth (up to "
+            f"{params.max_depth_m} m) could be the floor or a table top; {fix}"
+        )
+    surface = f"no upward-facing level surface of at least {params.min_area_m2} m^2 below the camera"
+    if gravity.source == "planes":
+        estimate = f"the gravity estimated from its planes (confidence {gravity.confidence:.2f})"
+        return f"{surface} under {estimate}; if it is wrong, {fix}"
+    return f"{surface} under the scene's gravity ({gravity.source})"

@@ -1,8 +1,8 @@
-"""The composite pipeline, one call per stage.
+"""The composite pipeline: it only chains the stages.
 
-scene -> geometry -> placement -> render -> compose -> annotate.
-
-The CLI and dataset writers call these functions; nothing here touches files.
+scene -> geometry (scene3d.geometry.analyse_scene) -> placement -> render -> compose
+-> annotate. CompositeParams holds every setting of a composite; prepare_scene the per-scene
+state reused across images; make_composite one image. Nothing here touches files.
 """
 
 from __future__ import annotations
@@ -10,25 +10,22 @@ from __future__ import annotations
 from collections import Counter
 from dataclasses import dataclass, field
 
-import cv2
 import numpy as np
 
-from scene3d.annotate import Annotation, Silhouette, annotate, overlap_share, silhouette
+from scene3d.annotate import Annotation, annotate, overlap_share
 from scene3d.appearance import (
     SensorParams,
     SensorProfile,
     ShadowParams,
     apply_gains,
     colour_gains,
+    contact_shadowed,
     match_sensor,
     sensor_profile,
-    shadow_factors,
 )
-from scene3d.camera import Intrinsics
 from scene3d.compose import (
     BLENDERS,
     Blender,
-    Layer,
     OcclusionParams,
     OcclusionReference,
     composite_depth,
@@ -36,72 +33,18 @@ from scene3d.compose import (
     visible_instances_against,
 )
 from scene3d.composite import Composite
-from scene3d.errors import InputError
-from scene3d.geometry import (
-    Gravity,
-    Plane,
-    PlaneParams,
-    SupportSurface,
-    estimate_gravity,
-    extract_planes,
-    placement_surfaces,
-    refine_gravity,
-    scene_cloud,
-    support_surfaces,
-)
+from scene3d.geometry import SceneGeometry
 from scene3d.objects import ObjectAsset
 from scene3d.placement import (
-    Placement,
     PlacementParams,
     PlacementSpace,
     place_asset,
     placement_space,
 )
-from scene3d.render import Lighting, Renderer, canvas_window
+from scene3d.render import Lighting, RenderedObject, Renderer, render_object
 from scene3d.scene import Scene
 from scene3d.sensor import DepthSensor, measure_depth_sensor, simulate_readings
 from scene3d.timing import stage
-
-
-@dataclass(frozen=True, eq=False)
-class SceneGeometry:
-    """What the geometry stage knows about a scene; computed once and reused per image.
-
-    ``planes`` are the RANSAC planes gravity was estimated from (none when it was known);
-    ``surfaces`` every support surface, ``targets`` those objects are placed on.
-    """
-
-    gravity: Gravity
-    planes: tuple[Plane, ...]
-    surfaces: tuple[SupportSurface, ...]
-    targets: tuple[SupportSurface, ...]
-
-
-def analyse_scene(scene: Scene, params: PlaneParams = PlaneParams()) -> SceneGeometry:
-    """Gravity, planes and support surfaces; InputError if no surface can carry objects."""
-    cloud = scene_cloud(scene)
-    planes = [] if scene.gravity is not None else extract_planes(cloud, params)
-    gravity = refine_gravity(cloud, estimate_gravity(scene, planes, params), params)
-    surfaces = support_surfaces(scene, cloud, gravity, params)
-    targets = placement_surfaces(surfaces, params)
-    if not targets:
-        raise InputError(scene.scene_id, _no_support_reason(gravity, params))
-    return SceneGeometry(gravity, tuple(planes), tuple(surfaces), tuple(targets))
-
-
-def _no_support_reason(gravity: Gravity, params: PlaneParams) -> str:
-    """Why a scene has no support surface, naming the likely cause and the fix."""
-    fix = "give 'gravity' (the down direction in the camera frame) in scene.json"
-    if gravity.source == "camera-prior":
-        return (
-            "gravity could not be estimated: no plane in the depth (up to "
-            f"{params.max_depth_m} m) could be the floor or a table top; {fix}"
-        )
-    surface = f"no upward-facing level surface of at least {params.min_area_m2} m^2 below the camera"
-    if gravity.source == "planes":
-        estimate = f"the gravity estimated from its planes (confidence {gravity.confidence:.2f})"
-        return f"{surface} under {estimate}; if it is wrong, {fix}"
-    return f"{surface} under the scene's gravity ({gravity.source})"
 
 
 @dataclass(frozen=True)
@@ -176,47 +119,6 @@ def scene_depth_sensor(scene: Scene, geometry: SceneGeometry) -> DepthSensor:
     return measure_depth_sensor(scene.depth_m, surfaces)
 
 
-@dataclass(frozen=True, eq=False)
-class RenderedObject:
-    """A placement rendered alone, on the part of the image around it.
-
-    Attributes:
-        placement: what was rendered.
-        layer: its colour and coverage over a region of the image (see Layer).
-        depth_m: float32 (h, w) z-depth over the same region, 0 where absent.
-        silhouette: its full projection, including any part beyond the image.
-    """
-
-    placement: Placement
-    layer: Layer
-    depth_m: np.ndarray
-    silhouette: Silhouette
-
-
-def render_window(intrinsics: Intrinsics, placement: Placement) -> tuple[int, int, int, int]:
-    """The canvas (x0, y0, width, height) a placement is rendered on (see canvas_window)."""
-    return canvas_window(intrinsics, placement.vertices_m)
-
-
-def render_object(
-    intrinsics: Intrinsics, placement: Placement, renderer: Renderer, lighting: Lighting
-) -> RenderedObject:
-    """A placement rendered alone on a canvas around its projection (see render_window)."""
-    x0, y0, width, height = render_window(intrinsics, placement)
-    window = intrinsics.window(x0, y0, width, height)
-    render = renderer.render(window, placement.asset, placement.pose, lighting)
-    left, top = min(max(x0, 0), intrinsics.width), min(max(y0, 0), intrinsics.height)
-    right = max(left, min(x0 + width, intrinsics.width))
-    bottom = max(top, min(y0 + height, intrinsics.height))
-    inside = (slice(top - y0, bottom - y0), slice(left - x0, right - x0))
-    return RenderedObject(
-        placement,
-        Layer(render.rgb[inside], render.alpha[inside], (left, top)),
-        render.depth_m[inside],
-        silhouette(render.mask, (x0, y0), (intrinsics.height, intrinsics.width)),
-    )
-
-
 def visible_instance_map(reference: OcclusionReference, objects: list[RenderedObject]) -> np.ndarray:
     """The exclusive instance map (H, W) of rendered objects against the scene."""
     return visible_instances_against(
@@ -287,39 +189,6 @@ def _accepted_objects(
     return accepted, None
 
 
-FOOTPRINT_OUTLINE_TOLERANCE_M = 0.002
-"""Footprint outlines for contact shadows are simplified to this many metres."""
-
-
-def footprint_outline(hull: np.ndarray, tolerance_m: float = FOOTPRINT_OUTLINE_TOLERANCE_M) -> np.ndarray:
-    """Vertices (M, 2) float64 of a cv2 convex hull (M0, 1, 2) simplified to ``tolerance_m``."""
-    return cv2.approxPolyDP(hull, tolerance_m, closed=True)[:, 0, :].astype(np.float64)
-
-
-def _shadowed(
-    background_rgb: np.ndarray, space: PlacementSpace, objects: list[RenderedObject], params: ShadowParams
-) -> np.ndarray:
-    """The background (H, W, 3) uint8 darkened by all objects' contact shadows on the surfaces
-    of the planes they stand on (every piece of the plane, so a shadow crosses their borders)."""
-    light = np.ones(background_rgb.shape[0] * background_rgb.shape[1], np.float32)
-    for rendered in objects:
-        placement = rendered.placement
-        for index in space.same_plane[placement.surface_index]:
-            uv = space.surfaces[index].to_plane_uv(placement.vertices_m).astype(np.float32)
-            near, factor = shadow_factors(
-                space.pixel_uv_m[index],
-                footprint_outline(cv2.convexHull(uv)),
-                params.falloff_m(placement.footprint_radius_m),
-                params.strength,
-            )
-            light[space.pixel_indices[index][near]] *= factor
-    shaded = np.flatnonzero(light < 1.0)
-    result = background_rgb.copy()
-    flat = result.reshape(-1, 3)
-    flat[shaded] = np.clip(np.round(flat[shaded] * light[shaded, None]), 0, 255)
-    return result
-
-
 def make_composite(
     scene: Scene,
     geometry: SceneGeometry,
@@ -348,7 +217,9 @@ def make_composite(
         scene, prepared, assets, count, rng, renderer, lighting, params, order, refusals
     )
     with stage("compose"):
-        background = _shadowed(scene.rgb, prepared.space, objects, params.shadows)
+        background = contact_shadowed(
+            scene.rgb, prepared.space, [o.placement for o in objects], params.shadows
+        )
         composed = compose_objects(scene, objects, background, prepared, params, blender, rng)
         return Composite(
             scene.scene_id,

@@ -15,8 +15,11 @@ from typing import Protocol
 
 import numpy as np
 
+from scene3d.annotate import Silhouette, silhouette
 from scene3d.camera import Intrinsics
+from scene3d.compose import Layer
 from scene3d.objects import ObjectAsset
+from scene3d.placement import Placement
 
 OPENCV_TO_OPENGL = np.diag([1.0, -1.0, -1.0, 1.0])
 """Right-multiplying a camera pose by this turns an OpenCV camera into an OpenGL one."""
@@ -199,3 +202,44 @@ class PyrenderRenderer:
         for _, node in self._nodes.values():
             self._scene.remove_node(node)
         self._nodes.clear()
+
+
+@dataclass(frozen=True, eq=False)
+class RenderedObject:
+    """A placement rendered alone, on the part of the image around it.
+
+    Attributes:
+        placement: what was rendered.
+        layer: its colour and coverage over a region of the image (see Layer).
+        depth_m: float32 (h, w) z-depth over the same region, 0 where absent.
+        silhouette: its full projection, including any part beyond the image.
+    """
+
+    placement: Placement
+    layer: Layer
+    depth_m: np.ndarray
+    silhouette: Silhouette
+
+
+def render_window(intrinsics: Intrinsics, placement: Placement) -> tuple[int, int, int, int]:
+    """The canvas (x0, y0, width, height) a placement is rendered on (see canvas_window)."""
+    return canvas_window(intrinsics, placement.vertices_m)
+
+
+def render_object(
+    intrinsics: Intrinsics, placement: Placement, renderer: Renderer, lighting: Lighting
+) -> RenderedObject:
+    """A placement rendered alone on a canvas around its projection (see render_window)."""
+    x0, y0, width, height = render_window(intrinsics, placement)
+    window = intrinsics.window(x0, y0, width, height)
+    render = renderer.render(window, placement.asset, placement.pose, lighting)
+    left, top = min(max(x0, 0), intrinsics.width), min(max(y0, 0), intrinsics.height)
+    right = max(left, min(x0 + width, intrinsics.width))
+    bottom = max(top, min(y0 + height, intrinsics.height))
+    inside = (slice(top - y0, bottom - y0), slice(left - x0, right - x0))
+    return RenderedObject(
+        placement,
+        Layer(render.rgb[inside], render.alpha[inside], (left, top)),
+        render.depth_m[inside],
+        silhouette(render.mask, (x0, y0), (intrinsics.height, intrinsics.width)),
+    )

@@ -37,7 +37,14 @@ import open3d as o3d
 import shapely
 from shapely.geometry import Polygon
 
-from scene3d.appearance import SensorProfile, ShadowParams, colour_gains, sensor_profile, shadow_factors
+from scene3d.appearance import (
+    SensorProfile,
+    ShadowParams,
+    colour_gains,
+    footprint_outline,
+    sensor_profile,
+    shadow_factors,
+)
 from scene3d.compose import Blender, FeatherBlender, occlusion_reference
 from scene3d.composite import Composite
 from scene3d.errors import InputError
@@ -55,17 +62,9 @@ from scene3d.geometry import (
     support_surfaces,
 )
 from scene3d.objects import ObjectAsset
-from scene3d.pipeline import (
-    CompositeParams,
-    RenderedObject,
-    ScenePreparation,
-    compose_objects,
-    footprint_outline,
-    render_object,
-    visible_instance_map,
-)
+from scene3d.pipeline import CompositeParams, ScenePreparation, compose_objects, visible_instance_map
 from scene3d.placement import Placement, choose_rest, cylinders_meet, disc_points, upright_pose
-from scene3d.render import Lighting, Renderer
+from scene3d.render import Lighting, RenderedObject, Renderer, render_object
 from scene3d.scene import Scene
 from scene3d.sensor import DepthSensor, depth_noise_sigma_m, measure_depth_sensor
 

@@ -11,7 +11,7 @@ import trimesh
 from scene3d.camera import Intrinsics
 from scene3d.scene import Scene
 from scene3d.sensor import depth_noise_sigma_m
-from scene3d.synthetic import box, raycast
+from scene3d.synth.raycast import box, raycast
 
 NYU = Intrinsics(518.86, 519.47, 325.58, 253.74, 640, 480)
 

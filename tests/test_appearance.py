@@ -142,7 +142,7 @@ def test_distance_to_a_convex_polygon_agrees_with_shapely(corners: np.ndarray, p
 def test_a_contact_shadow_crosses_onto_other_pieces_of_the_same_plane() -> None:
     from types import SimpleNamespace
 
-    from scene3d.pipeline import _shadowed
+    from scene3d.appearance import contact_shadowed
 
     shape = (40, 60)
     indices = np.arange(shape[0] * shape[1])
@@ -162,7 +162,7 @@ def test_a_contact_shadow_crosses_onto_other_pieces_of_the_same_plane() -> None:
         placement=SimpleNamespace(vertices_m=ring, surface_index=0, footprint_radius_m=0.03)
     )
     background = np.full((*shape, 3), 200, np.uint8)
-    shadowed = _shadowed(background, space, [standing], ShadowParams(strength=0.5))
+    shadowed = contact_shadowed(background, space, [standing.placement], ShadowParams(strength=0.5))
     assert shadowed[20, 27, 0] == 100  # under the object, on its own piece
     assert shadowed[20, 31, 0] < 200  # across the border, on the other piece
     assert shadowed[20, 59, 0] == 200  # far away

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from scene3d.annotate import overlap_share, tight_box
-from scene3d.baseline import (
+from scene3d.baseline.paste import (
     PAPER_VARIANTS,
     RANDOM_SCALES,
     VIEW_FOCAL_PX,

@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 from scene3d.errors import InputError
-from scene3d.geometry import PlaneParams, estimate_gravity, extract_planes, scene_cloud
+from scene3d.geometry import PlaneParams, analyse_scene, estimate_gravity, extract_planes, scene_cloud
 from scene3d.io.catalog import load_objects
 from scene3d.io.folder import write_scene_folder
 from scene3d.library import soda_can
-from scene3d.pipeline import CompositeParams, analyse_scene, make_composite
+from scene3d.pipeline import CompositeParams, make_composite
 from scene3d.scene import Scene
 
 from scenes import NYU, camera_pose, look_down_at, support_frame

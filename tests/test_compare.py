@@ -11,10 +11,10 @@ import cv2
 import numpy as np
 import pytest
 
-from scene3d.baseline import parse_variant
-from scene3d.compare import compare
+from scene3d.baseline.compare import compare
+from scene3d.baseline.paste import parse_variant
+from scene3d.geometry import analyse_scene
 from scene3d.library import bottle, mug, soda_can
-from scene3d.pipeline import analyse_scene
 
 from conftest import tabletop_scene
 from tests_support import run_cli

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from scene3d.geometry import analyse_scene
 from scene3d.io.catalog import load_scene
-from scene3d.pipeline import analyse_scene
 from scene3d.synth.demo_rooms import make_scene
 
 

@@ -32,7 +32,7 @@ from scene3d.detection.evaluate import (
     split_images,
 )
 from scene3d.detection.train import TrainParams, load_model, run_training
-from scene3d.generate import JobConfig, generate
+from scene3d.jobs.generate import JobConfig, generate
 
 from tests_support import run_cli
 

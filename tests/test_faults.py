@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 
 import scene3d.io.files
-from scene3d.generate import JobConfig, generate
+from scene3d.jobs.generate import JobConfig, generate
 
 from tests_support import (
     FullDisk,

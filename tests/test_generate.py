@@ -13,10 +13,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from scene3d.generate import JobConfig, generate
 from scene3d.io.folder import write_scene_folder
+from scene3d.jobs.generate import JobConfig, generate
 from scene3d.scene import Scene
-from scene3d.synthetic import box, raycast
+from scene3d.synth.raycast import box, raycast
 
 from scenes import NYU, camera_pose
 from tests_support import assert_same_tree, run_cli

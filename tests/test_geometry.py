@@ -8,6 +8,7 @@ import pytest
 
 from scene3d.geometry import (
     PlaneParams,
+    analyse_scene,
     estimate_gravity,
     extract_planes,
     pixel_normals,
@@ -16,7 +17,6 @@ from scene3d.geometry import (
     scene_points,
     support_surfaces,
 )
-from scene3d.pipeline import analyse_scene
 
 from scenes import room_frame
 

@@ -13,7 +13,7 @@ from scene3d.library import (
 )
 from scene3d.objects import ObjectAsset
 from scene3d.render import Lighting
-from scene3d.synthetic import raycast
+from scene3d.synth.raycast import raycast
 
 from tests_support import NYU, upright_at
 

@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 import trimesh
 
-from scene3d.baseline import object_views
+from scene3d.baseline.paste import object_views
+from scene3d.geometry import analyse_scene
 from scene3d.io.catalog import load_objects
 from scene3d.io.objects import cut_crop, find_views
 from scene3d.objects import multi_view_sprite, sprite_asset
-from scene3d.pipeline import analyse_scene
 from scene3d.placement import PlacementParams, place_asset, placement_space
 
 from scenes import camera_pose, look_down_at, support_frame

@@ -7,11 +7,10 @@ import numpy as np
 from scene3d.annotate import tight_box
 from scene3d.compose import OcclusionParams, visible_instances
 from scene3d.library import soda_can
-from scene3d.pipeline import render_object
 from scene3d.placement import Placement
-from scene3d.render import Lighting
+from scene3d.render import Lighting, render_object
 from scene3d.scene import Scene
-from scene3d.synthetic import box, raycast
+from scene3d.synth.raycast import box, raycast
 
 from tests_support import NYU, upright_at
 

@@ -10,9 +10,10 @@ from hypothesis import strategies as st
 
 from scene3d.annotate import overlap_share, tight_box
 from scene3d.compose import OcclusionParams
+from scene3d.geometry import analyse_scene
 from scene3d.io.catalog import load_scene
 from scene3d.library import bottle, cereal_box, mug, soda_can
-from scene3d.pipeline import CompositeParams, analyse_scene, make_composite
+from scene3d.pipeline import CompositeParams, make_composite
 from scene3d.placement import placement_space
 from scene3d.scene import Scene
 

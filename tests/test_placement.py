@@ -9,12 +9,13 @@ import numpy as np
 import pytest
 import shapely
 
+from scene3d.geometry import analyse_scene
 from scene3d.library import cereal_box, soda_can
 from scene3d.objects import ObjectAsset, sprite_asset
-from scene3d.pipeline import CompositeParams, analyse_scene, make_composite
+from scene3d.pipeline import CompositeParams, make_composite
 from scene3d.placement import Placement, PlacementParams, place_asset, placement_space, upright_pose
 from scene3d.scene import Scene
-from scene3d.synthetic import box, raycast
+from scene3d.synth.raycast import box, raycast
 
 from scenes import NYU, camera_pose
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from scene3d.writers.planes import _label_box
+from scene3d.reports.planes import _label_box
 
 
 def test_labels_of_surfaces_around_one_spot_do_not_cover_each_other() -> None:

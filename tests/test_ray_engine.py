@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from scene3d.generate import JobConfig, generate
+from scene3d.jobs.generate import JobConfig, generate
 
 from tests_support import KillOnce, assert_same_tree, processes, records_written, run_cli
 

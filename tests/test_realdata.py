@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from scene3d.compose import OcclusionParams
-from scene3d.geometry import scene_points
+from scene3d.geometry import analyse_scene, scene_points
 from scene3d.io.folder import load_scene_folder
 from scene3d.library import mug, soda_can
-from scene3d.pipeline import CompositeParams, analyse_scene, make_composite
+from scene3d.pipeline import CompositeParams, make_composite
 from scene3d.placement import PlacementParams
 
 from conftest import tabletop_scene

@@ -9,7 +9,7 @@ import trimesh
 from scene3d.library import soda_can
 from scene3d.objects import ObjectAsset
 from scene3d.render import Lighting, PyrenderRenderer
-from scene3d.synthetic import raycast
+from scene3d.synth.raycast import raycast
 
 from tests_support import NYU, upright_at
 

@@ -9,8 +9,9 @@ import cv2
 import numpy as np
 import pytest
 
+from scene3d.geometry import analyse_scene
 from scene3d.io.catalog import load_objects, load_scene
-from scene3d.pipeline import CompositeParams, analyse_scene, make_composite
+from scene3d.pipeline import CompositeParams, make_composite
 from scene3d.sensor import (
     DepthSensor,
     depth_noise_sigma_m,

@@ -20,6 +20,7 @@ from scene3d.io.sequences import (
     read_tum_groundtruth,
     write_sequence_folder,
 )
+from scene3d.jobs.sequence import SequenceConfig, pose_errors, run_sequence
 from scene3d.pipeline import CompositeParams
 from scene3d.sequence import (
     FrameInMemory,
@@ -32,7 +33,6 @@ from scene3d.sequence import (
     sequence_look,
     with_poses,
 )
-from scene3d.sequence_job import SequenceConfig, pose_errors, run_sequence
 from scene3d.synth.demo_rooms import kitchen_spec
 from scene3d.synth.rooms import OBJECT, CameraPose, Part, build_raycaster, camera_path, cast
 from scene3d.synth.video import room_video

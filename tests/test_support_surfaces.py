@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from scene3d.camera import Intrinsics
+from scene3d.geometry import analyse_scene
 from scene3d.io.images import read_image, read_rgb
 from scene3d.io.nyu_raw import read_nyu_raw
 from scene3d.io.tum import read_tum_pair
-from scene3d.pipeline import analyse_scene
 from scene3d.scene import Scene
 
 from conftest import tabletop_scene

@@ -14,10 +14,11 @@ from dataclasses import replace
 import numpy as np
 
 from scene3d.camera import Intrinsics
+from scene3d.geometry import analyse_scene
 from scene3d.library import bottle, cereal_box, mug, soda_can
-from scene3d.pipeline import CompositeParams, analyse_scene, make_composite
+from scene3d.pipeline import CompositeParams, make_composite
 from scene3d.scene import Scene
-from scene3d.synthetic import box, raycast
+from scene3d.synth.raycast import box, raycast
 
 from scenes import NYU, camera_pose
 

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from scene3d.generate import JobConfig, generate
+from scene3d.jobs.generate import JobConfig, generate
 from scene3d.timing import STAGES, recording
 
 SCENES = ("demo_kitchen_0001", "demo_office_0001", "demo_dining_0001", "demo_shelf_0001")

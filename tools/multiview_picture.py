@@ -18,15 +18,16 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from scene3d.geometry import analyse_scene
 from scene3d.io.catalog import load_scene
 from scene3d.io.objects import import_views
-from scene3d.pipeline import analyse_scene, make_composite
+from scene3d.pipeline import make_composite
 from scene3d.render import PyrenderRenderer
+from scene3d.reports.preview import outlined_text
 from scene3d.scene import Scene
 from scene3d.synth.demo_rooms import KITCHEN_ID, SCENES
 from scene3d.synth.rooms import render_room
 from scene3d.synth.tabletop import GENERATOR, TabletopParams, tabletop_view
-from scene3d.writers.preview import outlined_text
 
 SEED = 2  # a tabletop camera framing the counter
 STEEP = TabletopParams(distance_m=(0.5, 0.55), height_m=(0.55, 0.6))

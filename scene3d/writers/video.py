@@ -23,7 +23,7 @@ import cv2
 import numpy as np
 
 from scene3d.annotate import Annotation
-from scene3d.writers.preview import outlined_text
+from scene3d.reports.preview import outlined_text
 
 PREVIEW_FPS = 10
 STRIP_FRAMES = 6

@@ -6,9 +6,9 @@ import cv2
 import numpy as np
 
 from scene3d.camera import Intrinsics
-from scene3d.pipeline import SceneGeometry
+from scene3d.geometry import SceneGeometry
+from scene3d.reports.preview import FONT, outlined_text
 from scene3d.scene import Scene
-from scene3d.writers.preview import FONT, outlined_text
 
 PALETTE = [
     (230, 25, 75),

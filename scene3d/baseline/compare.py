@@ -34,7 +34,7 @@ import numpy as np
 
 from scene3d import __version__
 from scene3d.annotate import tight_box
-from scene3d.baseline import (
+from scene3d.baseline.paste import (
     PasteParams,
     Variant,
     base_point_m,
@@ -43,9 +43,10 @@ from scene3d.baseline import (
 )
 from scene3d.compose import OcclusionParams
 from scene3d.composite import Composite
+from scene3d.geometry import SceneGeometry
 from scene3d.io.files import json_bytes, write_bytes_atomic
 from scene3d.objects import ObjectAsset
-from scene3d.pipeline import CompositeParams, SceneGeometry, make_composite, prepare_scene
+from scene3d.pipeline import CompositeParams, make_composite, prepare_scene
 from scene3d.render import Renderer
 from scene3d.scene import Scene
 from scene3d.writers.dataset import DatasetSpec, finish_dataset, write_image

@@ -29,13 +29,13 @@ from pathlib import Path
 import numpy as np
 
 from scene3d import __version__
-from scene3d.engines import make_engine
 from scene3d.errors import InputError
 from scene3d.io import catalog
 from scene3d.io.files import json_bytes, staged_dir, write_member
 from scene3d.io.images import encode_jpeg, read_rgb
 from scene3d.io.sequences import read_sequence
 from scene3d.io.tum import TUM_INTRINSICS
+from scene3d.jobs.engines import make_engine
 from scene3d.pipeline import CompositeParams
 from scene3d.render import PyrenderRenderer
 from scene3d.sequence import (

@@ -14,7 +14,7 @@ staging folder beside it, and the old one is deleted once the new one is in plac
 Image ``i`` uses the random generator ``numpy.random.default_rng([seed, i])`` and the
 scene ``usable[i % len(usable)]`` (the job's scenes that have a support surface, in
 order), so its bytes do not depend on the number of workers, on the engine (local
-processes or Ray, see scene3d.engines), on the order images finish in, or on
+processes or Ray, see scene3d.jobs.engines), on the order images finish in, or on
 interruptions. Workers compute and encode images; this process writes every file.
 """
 
@@ -33,11 +33,11 @@ from tqdm import tqdm
 
 from scene3d import __version__
 from scene3d.appearance import SensorParams, ShadowParams
-from scene3d.baseline import ObjectView, PasteParams, object_views, parse_variant, paste_composite
+from scene3d.baseline.paste import ObjectView, PasteParams, object_views, parse_variant, paste_composite
 from scene3d.compose import BLENDERS, HolePolicy, OcclusionParams
 from scene3d.composite import Composite
-from scene3d.engines import make_engine
 from scene3d.errors import InputError, excerpt
+from scene3d.geometry import SceneGeometry, analyse_scene
 from scene3d.io import catalog
 from scene3d.io.files import (
     check_apart,
@@ -49,15 +49,9 @@ from scene3d.io.files import (
     staged_dir,
     write_member,
 )
+from scene3d.jobs.engines import make_engine
 from scene3d.objects import ObjectAsset
-from scene3d.pipeline import (
-    CompositeParams,
-    SceneGeometry,
-    ScenePreparation,
-    analyse_scene,
-    make_composite,
-    prepare_scene,
-)
+from scene3d.pipeline import CompositeParams, ScenePreparation, make_composite, prepare_scene
 from scene3d.placement import POSITIONS, PlacementParams
 from scene3d.render import PyrenderRenderer, Renderer
 from scene3d.scene import Scene
@@ -99,7 +93,7 @@ class JobConfig:
             quantisation, holes; see scene3d.sensor); annotations stay exact.
         previews: write preview pictures with boxes.
         method: "3d" (the compositor) or a 2D baseline variant such as "SP-BL-SS" (see
-            scene3d.baseline; blend, positions and the 3D appearance settings do not apply).
+            scene3d.baseline.paste; blend, positions and the 3D appearance settings do not apply).
     """
 
     scenes: tuple[str, ...]
@@ -507,7 +501,7 @@ def generate(
 ) -> dict:
     """Run a dataset job into ``out`` and return its summary (see the module docstring).
 
-    ``engine`` (see scene3d.engines.ENGINES) runs the images on ``workers`` processes;
+    ``engine`` (see scene3d.jobs.engines.ENGINES) runs the images on ``workers`` processes;
     ``address`` is a Ray cluster's. Workers only compute; this process writes every
     file. InputError before anything is written if a scene or object cannot be loaded,
     no scene has a support surface, two scenes share an id, or ``out`` holds or lies in
