@@ -57,3 +57,8 @@ class Intrinsics:
             [self.fx * points_m[:, 0] / z + self.cx, self.fy * points_m[:, 1] / z + self.cy],
             axis=1,
         )
+
+
+NYU_INTRINSICS = Intrinsics(518.86, 519.47, 325.58, 253.74, 640, 480)
+"""The NYU Depth v2 colour camera (a Kinect v1, depth registered to it) at 640x480: the built-in
+scenes' and the procedural rooms' camera."""

@@ -16,7 +16,6 @@ from scene3d.scene import Scene
 REALDATA = Path(
     os.environ.get("SCENE3D_REALDATA", Path(__file__).resolve().parents[2] / "shared" / "realdata")
 )
-NYU_INTRINSICS = Intrinsics(518.86, 519.47, 325.58, 253.74, 640, 480)
 TABLETOP_INTRINSICS = Intrinsics(598.7568, 598.7568, 326.3443, 250.2448, 640, 480)
 
 

@@ -8,26 +8,19 @@ import cv2
 import numpy as np
 import trimesh
 
-from scene3d.camera import Intrinsics
+from scene3d.camera import NYU_INTRINSICS
 from scene3d.scene import Scene
 from scene3d.sensor import depth_noise_sigma_m
 from scene3d.synth.raycast import box, raycast
+from scene3d.synth.rooms import CameraPose, world_from_camera
 
-NYU = Intrinsics(518.86, 519.47, 325.58, 253.74, 640, 480)
+NYU = NYU_INTRINSICS
 
 
 def camera_pose(position: tuple[float, float, float], pitch_deg: float, roll_deg: float = 0.0) -> np.ndarray:
-    """World-from-camera pose looking along world +y, pitched down by ``pitch_deg``, rolled about z."""
-    p, r = np.radians(pitch_deg), np.radians(roll_deg)
-    forward = np.array([0.0, np.cos(p), -np.sin(p)])
-    right = np.array([1.0, 0.0, 0.0])
-    down = np.cross(forward, right)
-    rotation = np.stack([right, down, forward], axis=1)
-    roll = trimesh.transformations.rotation_matrix(r, [0, 0, 1])[:3, :3]
-    pose = np.eye(4)
-    pose[:3, :3] = rotation @ roll
-    pose[:3, 3] = position
-    return pose
+    """World-from-camera pose looking along world +y, pitched down by ``pitch_deg``, rolled about
+    the optical axis (the procedural rooms' camera with no yaw)."""
+    return world_from_camera(CameraPose(tuple(position), pitch_deg, 0.0, roll_deg))
 
 
 @dataclass(frozen=True, eq=False)

@@ -14,10 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from scene3d.camera import Intrinsics
+from scene3d.camera import NYU_INTRINSICS
 from scene3d.cli import main
 
-NYU = Intrinsics(518.86, 519.47, 325.58, 253.74, 640, 480)
+NYU = NYU_INTRINSICS
 
 UPRIGHT_IN_OPENCV = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 """Rotation standing an object (z up) upright in a level OpenCV camera frame (y down)."""

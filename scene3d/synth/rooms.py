@@ -20,11 +20,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import open3d as o3d
 
-from scene3d.camera import Intrinsics
+from scene3d.camera import NYU_INTRINSICS, Intrinsics
 from scene3d.scene import Scene
 from scene3d.sensor import depth_noise_sigma_m
-
-NYU_INTRINSICS = Intrinsics(518.86, 519.47, 325.58, 253.74, 640, 480)
 
 NYU_CLASSES = (
     "floor",
