@@ -50,6 +50,11 @@ def excerpt(value: object, limit: int = 60) -> str:
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
+def key_text(key: object) -> str:
+    """A key as a message shows it: a short printable name as it is, anything else quoted short."""
+    return key if isinstance(key, str) and key.isprintable() and len(key) <= 40 else excerpt(key, 40)
+
+
 class Interrupted(KeyboardInterrupt):
     """The process was asked to stop by a signal (SIGINT, SIGTERM or SIGHUP): raised in the
     main thread so that every ``finally`` and cleanup runs; the exit status is 128 + signal.

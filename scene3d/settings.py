@@ -17,7 +17,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, TypeVar
 
-from scene3d.errors import InputError, excerpt
+from scene3d.errors import InputError, excerpt, key_text
 
 T = TypeVar("T")
 
@@ -38,7 +38,7 @@ def from_mapping(cls: type[T], values: object, where: str, prefix: str = "") -> 
     if unknown:
         raise InputError(
             where,
-            f"unknown key(s) {', '.join(prefix + _key_text(k) for k in unknown)} "
+            f"unknown key(s) {', '.join(prefix + key_text(k) for k in unknown)} "
             f"(known: {', '.join(prefix + k for k in fields)})",
         )
     kwargs = {}
@@ -48,11 +48,6 @@ def from_mapping(cls: type[T], values: object, where: str, prefix: str = "") -> 
         elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
             raise InputError(where, f"{prefix}{name}: missing")
     return cls(**kwargs)
-
-
-def _key_text(key: object) -> str:
-    """A key as a message shows it: a short printable name as it is, anything else quoted short."""
-    return key if isinstance(key, str) and key.isprintable() and len(key) <= 40 else excerpt(key, 40)
 
 
 def describe(hint: Any) -> str:

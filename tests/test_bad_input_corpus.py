@@ -205,7 +205,7 @@ CASES: dict[str, Case] = {
         "generate", "scenes: [demo_shelf_0001]\nimagess: 3\n", "unknown key(s) imagess"
     ),
     "yaml-wrong-type": yaml_case(
-        "generate", "scenes: [demo_shelf_0001]\nseed: seven\n", "seed: expected int"
+        "generate", "scenes: [demo_shelf_0001]\nseed: seven\n", "seed: expected an integer"
     ),
     "experiment-unknown-key": yaml_case(
         "experiment", "train_sets: {a: b}\ntest: c\nbatchsize: 4\n", "batchsize"

@@ -102,7 +102,7 @@ def test_yaml_config_and_command_line_overrides(tmp_path: Path, capsys) -> None:
     ("text", "message"),
     [
         ("scenes: [demo_shelf_0001]\nimagess: 3\n", "unknown key(s) imagess"),
-        ("scenes: [demo_shelf_0001]\nimages: many\n", "images: expected int, got 'many'"),
+        ("scenes: [demo_shelf_0001]\nimages: many\n", "images: expected an integer, got 'many'"),
         ("scenes: [demo_shelf_0001]\nupright: 1.5\n", "upright: must be between 0 and 1, got 1.5"),
         ("scenes: [demo_shelf_0001]\nformats: [coco, kitti]\n", "unknown format(s) kitti"),
         ("- just\n- a list\n", "must be a mapping of job settings"),

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import yaml
 
-from scene3d.errors import InputError, JobError, excerpt, one_line, stop_signals_blocked
+from scene3d.errors import InputError, JobError, excerpt, key_text, one_line, stop_signals_blocked
 
 MAX_JSON_BYTES = 16 << 20
 """Largest JSON file read (descriptions and records are a few kB)."""
@@ -240,11 +240,6 @@ def read_yaml(path: Path) -> object:
         raise InputError(path, f"not valid YAML ({_yaml_problem(error)})") from None
     except (ValueError, OverflowError) as error:  # a tagged or timestamp scalar that does not convert
         raise InputError(path, f"not valid YAML ({one_line(str(error), 100)})") from None
-
-
-def key_text(key: object) -> str:
-    """A key as a message shows it: a short printable name as it is, anything else quoted short."""
-    return key if isinstance(key, str) and key.isprintable() and len(key) <= 40 else excerpt(key, 40)
 
 
 def read_settings(path: Path, known: set[str], what: str) -> dict:

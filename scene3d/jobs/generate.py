@@ -55,6 +55,7 @@ from scene3d.pipeline import CompositeParams, ScenePreparation, make_composite, 
 from scene3d.placement import POSITIONS, PlacementParams
 from scene3d.render import PyrenderRenderer, Renderer
 from scene3d.scene import Scene
+from scene3d.settings import from_mapping
 from scene3d.timing import stage
 from scene3d.writers.dataset import (
     FORMATS,
@@ -101,17 +102,17 @@ class JobConfig:
     images: int = 1
     objects_per_image: int = 4
     seed: int = 0
-    blend: str = "feather"
+    blend: str = CompositeParams.blend
     formats: tuple[str, ...] = ("coco",)
-    upright: float = 0.8
-    positions: str = "area"
-    colour_match: float = 0.3
-    hole_policy: str = HolePolicy.FILL.value
-    min_visib_fract: float = 0.1
-    max_overlap: float | None = None
-    shadow_strength: float = 0.45
+    upright: float = PlacementParams.upright_probability
+    positions: str = PlacementParams.positions
+    colour_match: float = CompositeParams.colour_match
+    hole_policy: str = OcclusionParams.hole_policy.value
+    min_visib_fract: float = CompositeParams.min_visib_fract
+    max_overlap: float | None = CompositeParams.max_overlap
+    shadow_strength: float = ShadowParams.strength
     sensor_effects: bool = True
-    sensor_depth: bool = True
+    sensor_depth: bool = CompositeParams.sensor_depth
     previews: bool = True
     method: str = "3d"
 
@@ -185,26 +186,11 @@ def read_config(path: Path) -> dict:
 
 
 def make_config(values: dict, where: str) -> JobConfig:
-    """A validated JobConfig from settings (YAML values or command-line flags)."""
-    types = {f.name: f.type for f in dataclasses.fields(JobConfig)}
-    for key, value in values.items():
-        expected = types[key]
-        ok = {
-            "int": isinstance(value, int) and not isinstance(value, bool),
-            "float": isinstance(value, int | float) and not isinstance(value, bool),
-            "float | None": value is None or (isinstance(value, int | float) and not isinstance(value, bool)),
-            "bool": isinstance(value, bool),
-            "str": isinstance(value, str),
-            "tuple[str, ...]": isinstance(value, list | tuple) and all(isinstance(v, str) for v in value),
-        }[expected]
-        if not ok:
-            raise InputError(
-                where,
-                f"{key}: expected {expected.replace('tuple[str, ...]', 'a list')}, got {excerpt(value)}",
-            )
+    """A validated JobConfig from settings (YAML values or command-line flags), typed by
+    scene3d.settings.from_mapping; InputError naming ``where`` and the key."""
     if "scenes" not in values:
         raise InputError(where, "scenes: no scene given")
-    config = JobConfig(**values)
+    config = from_mapping(JobConfig, values, where)
     config.validate(where)
     return config
 
