@@ -188,6 +188,7 @@ def test_import_then_place_by_id(capsys, tmp_path: Path) -> None:
         "my_kitchen",
         "--per-image",
         "2",
+        "--no-compare",
         "--out",
         str(tmp_path / "out"),
     )
@@ -242,6 +243,7 @@ def test_place_works_on_every_built_in_scene(capsys, tmp_path: Path, scene_id: s
         "5",
         "--assets",
         "soda_can,mug,cereal_box,bowl,bottle",
+        "--no-compare",
         "--out",
         str(tmp_path / "out"),
     )

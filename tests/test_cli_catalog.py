@@ -157,6 +157,7 @@ def test_imported_mesh_and_crop_are_placed(capsys, realdata: Path, data: Path, t
         "4",
         "--assets",
         "ycb_banana,honey_bunches,mug",
+        "--no-compare",
         "--out",
         str(tmp_path / "out"),
     )

@@ -39,6 +39,7 @@ def dataset(tmp_path_factory) -> Path:
             "soda_can,mug,bottle",
             "--formats",
             "coco,yolo,voc,bop",
+            "--no-compare",
             "--out",
             str(out),
         ]
