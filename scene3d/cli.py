@@ -24,11 +24,7 @@ from scene3d import __version__
 from scene3d.baseline.compare import compare
 from scene3d.baseline.paste import PAPER_VARIANTS, Variant, parse_variant
 from scene3d.compose import BLENDERS, HolePolicy
-from scene3d.detection.backends import MODELS
-from scene3d.detection.data import AugmentParams
-from scene3d.detection.evaluate import run_evaluation
-from scene3d.detection.experiment import difference_markdown, read_experiment, run_experiment, table_markdown
-from scene3d.detection.train import TrainParams, run_training
+from scene3d.detection.params import MODELS, AugmentParams, TrainParams
 from scene3d.errors import STOP_SIGNALS, InputError, Interrupted, JobError, Scene3dError, one_line
 from scene3d.geometry import analyse_scene
 from scene3d.io import catalog, nyu_labeled
@@ -711,6 +707,8 @@ def _generate(args: argparse.Namespace) -> int:
 
 
 def _train(args: argparse.Namespace) -> int:
+    from scene3d.detection.train import run_training  # torch: imported by the commands that train
+
     folders = [Path(f) for f in _split(args.train)]
     check_apart(
         args.out, [*folders, *([Path(args.init_weights)] if args.init_weights else [])], allow_inside=True
@@ -735,6 +733,8 @@ def _train(args: argparse.Namespace) -> int:
 
 
 def _evaluate(args: argparse.Namespace) -> int:
+    from scene3d.detection.evaluate import run_evaluation
+
     if args.out is None:
         evaluation = run_evaluation(args.model, args.test)
     else:
@@ -747,6 +747,13 @@ def _evaluate(args: argparse.Namespace) -> int:
 
 
 def _experiment(args: argparse.Namespace) -> int:
+    from scene3d.detection.experiment import (
+        difference_markdown,
+        read_experiment,
+        run_experiment,
+        table_markdown,
+    )
+
     experiment = read_experiment(args.config)
     check_apart(
         args.out,

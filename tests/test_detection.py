@@ -21,7 +21,7 @@ from pycocotools.cocoeval import COCOeval
 
 from scene3d.annotate import tight_box
 from scene3d.detection.centernet import STRIDE, decode, focal_loss, make_targets
-from scene3d.detection.data import AugmentParams, LabelledObject, draw_transform, load_coco, transform_objects
+from scene3d.detection.data import LabelledObject, draw_transform, load_coco, transform_objects
 from scene3d.detection.evaluate import (
     average_precision,
     evaluate,
@@ -31,7 +31,8 @@ from scene3d.detection.evaluate import (
     run_evaluation,
     split_images,
 )
-from scene3d.detection.train import TrainParams, load_model, run_training
+from scene3d.detection.params import AugmentParams, TrainParams
+from scene3d.detection.train import load_model, run_training
 from scene3d.jobs.generate import JobConfig, generate
 
 from tests_support import run_cli

@@ -36,9 +36,8 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import scene3d
-from scene3d.detection.data import AugmentParams
 from scene3d.detection.experiment import Experiment, difference_markdown, run_experiment, table_markdown
-from scene3d.detection.train import TrainParams
+from scene3d.detection.params import AugmentParams, TrainParams
 from scene3d.io.files import json_bytes, write_bytes_atomic
 from scene3d.jobs.generate import JobConfig, generate
 from scene3d.synth.demo_rooms import DINING_ID, KITCHEN_ID, OFFICE_ID, SHELF_ID

@@ -22,19 +22,10 @@ import torch
 from torch import nn
 
 from scene3d.detection.centernet import CenterNet, decode, detection_loss, make_targets
+from scene3d.detection.params import MODELS, TORCHVISION_MODELS
 from scene3d.errors import InputError
 
 Detections = list[tuple[np.ndarray, np.ndarray, np.ndarray]]
-
-TORCHVISION_MODELS = (
-    "fasterrcnn_mobilenet_v3_large_320_fpn",
-    "fasterrcnn_mobilenet_v3_large_fpn",
-    "fasterrcnn_resnet50_fpn",
-    "ssdlite320_mobilenet_v3_large",
-    "ssd300_vgg16",
-)
-MODELS = ("centernet", *TORCHVISION_MODELS)
-"""Detector names ``scene3d train --model`` takes."""
 
 
 @dataclass(frozen=True, eq=False)

@@ -32,6 +32,7 @@ from pycocotools.coco import COCO
 
 from scene3d.annotate import tight_box
 from scene3d.detection.backends import Batch
+from scene3d.detection.params import AugmentParams
 from scene3d.errors import InputError
 from scene3d.io.images import read_rgb
 
@@ -136,31 +137,6 @@ def subset(data: DetectionSet, percent: float, seed: int) -> DetectionSet:
     count = max(1, int(np.ceil(len(data.images) * percent / 100.0)))
     picks = np.sort(np.random.default_rng(seed).permutation(len(data.images))[:count])
     return DetectionSet(tuple(data.images[i] for i in picks), data.categories)
-
-
-@dataclass(frozen=True)
-class AugmentParams:
-    """The training augmentation (see the module docstring).
-
-    Attributes:
-        input_size: (width, height) of the training crops, pixels.
-        scale: range of the random scale factor.
-        flip: mirror half of the samples.
-        object_centred: share of crops placed to hold a random object's centre.
-        brightness, contrast, saturation: each varies by up to this factor either way.
-        noise_sigma: Gaussian noise of up to this standard deviation (colours in [0, 1]).
-        min_kept: an object cut to less than this share of its scaled area is an ignore region.
-    """
-
-    input_size: tuple[int, int] = (320, 240)
-    scale: tuple[float, float] = (0.7, 1.4)
-    flip: bool = True
-    object_centred: float = 0.8
-    brightness: float = 0.2
-    contrast: float = 0.2
-    saturation: float = 0.2
-    noise_sigma: float = 0.02
-    min_kept: float = 0.3
 
 
 @dataclass(frozen=True)

@@ -43,7 +43,8 @@ from scene3d.detection.evaluate import (
     predict,
     split_images,
 )
-from scene3d.detection.train import TrainParams, fingerprint, load_model, reusable, train_and_save
+from scene3d.detection.params import TrainParams
+from scene3d.detection.train import fingerprint, load_model, reusable, train_and_save
 from scene3d.errors import InputError
 from scene3d.io.files import json_bytes, read_settings, write_bytes_atomic
 from scene3d.settings import from_mapping

@@ -17,7 +17,7 @@ import json
 import pickle
 import time
 import warnings
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -27,43 +27,16 @@ from tqdm import tqdm
 
 from scene3d.detection.backends import Backend, Batch, backend
 from scene3d.detection.data import (
-    AugmentParams,
     DetectionSet,
     concatenate,
     dataset_categories,
     read_detection_set,
     training_batch,
 )
+from scene3d.detection.params import TrainParams
 from scene3d.errors import InputError
 from scene3d.io.files import json_bytes, write_bytes_atomic
 from scene3d.settings import from_mapping
-
-
-@dataclass(frozen=True)
-class TrainParams:
-    """Training budget, optimiser, detector and augmentation.
-
-    Attributes:
-        iterations, batch: the budget, ``iterations`` batches of ``batch`` crops.
-        lr, weight_decay: AdamW's, with a cosine decay of the learning rate to 0.
-        seed: seeds every random draw (weights, batches, augmentation).
-        model: a scene3d.detection.backends name; ``width`` is CenterNet's channel width.
-        init_weights: a weights file a torchvision detector starts from.
-        augment: the training augmentation, and with it the input size.
-    """
-
-    iterations: int = 2000
-    batch: int = 8
-    lr: float = 2e-3
-    weight_decay: float = 1e-4
-    seed: int = 0
-    model: str = "centernet"
-    width: int = 32
-    init_weights: str | None = None
-    augment: AugmentParams = field(default_factory=AugmentParams)
-
-    def backend(self) -> Backend:
-        return backend(self.model, self.width, self.init_weights)
 
 
 def train(data: DetectionSet, params: TrainParams, progress: bool = False) -> tuple[nn.Module, list[float]]:
@@ -73,7 +46,7 @@ def train(data: DetectionSet, params: TrainParams, progress: bool = False) -> tu
     torch.manual_seed(params.seed)
     rng = np.random.default_rng(params.seed)
     torch.set_flush_denormal(True)  # denormals slowed training down over time on this CPU
-    detector = params.backend()
+    detector = backend(params.model, params.width, params.init_weights)
     model = detector.build(len(data.categories))
     optimiser = torch.optim.AdamW(model.parameters(), lr=params.lr, weight_decay=params.weight_decay)
     schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimiser, params.iterations)
@@ -130,7 +103,7 @@ def load_model(path: Path) -> TrainedModel:
             warnings.simplefilter("ignore")
             saved = torch.load(Path(path), map_location="cpu", weights_only=True)
         params = from_mapping(TrainParams, {**saved["params"], "init_weights": None}, str(path))
-        detector = params.backend()
+        detector = backend(params.model, params.width, params.init_weights)
         model = detector.build(len(saved["categories"]))
         model.load_state_dict(saved["state"])
     except (OSError, RuntimeError, KeyError, TypeError, EOFError, pickle.UnpicklingError) as error:
