@@ -19,7 +19,7 @@ import cv2
 import numpy as np
 
 from scene3d.scene import NO_READING
-from scene3d.sensor import depth_noise_sigma_m, fill_depth_holes
+from scene3d.sensor import fill_depth_holes, reading_tolerance_m
 
 
 class HolePolicy(enum.Enum):
@@ -45,7 +45,7 @@ class OcclusionParams:
 
     def tolerance_m(self, scene_depth_m: np.ndarray) -> np.ndarray:
         """Per-pixel tolerance (H, W) in metres for a scene depth image (H, W)."""
-        return np.maximum(self.min_tolerance_m, self.noise_sigmas * depth_noise_sigma_m(scene_depth_m))
+        return reading_tolerance_m(scene_depth_m, self.min_tolerance_m, self.noise_sigmas)
 
 
 def occluding_depth(scene_depth_m: np.ndarray, params: OcclusionParams) -> np.ndarray:

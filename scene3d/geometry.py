@@ -1,4 +1,4 @@
-"""Point clouds, gravity and support surfaces of a Scene (first version).
+"""Point clouds, gravity and support surfaces of a Scene.
 
 Conventions: camera frame (OpenCV), metres. A plane is ``n . x + d = 0`` with
 ``n`` the unit normal pointing up (against gravity), so ``n . x + d`` is the
@@ -21,7 +21,7 @@ from shapely.geometry import Polygon
 from scene3d.camera import Intrinsics
 from scene3d.errors import InputError
 from scene3d.scene import Scene
-from scene3d.sensor import depth_noise_sigma_m
+from scene3d.sensor import reading_tolerance_m, robust_sigma
 
 SUPPORT_LABELS = ("counter", "table", "desk", "shelves")
 """Semantic classes that may carry objects: the RSS 2017 paper's counter, table and desk,
@@ -428,7 +428,7 @@ def extract_planes(cloud: SceneCloud, params: PlaneParams = PlaneParams()) -> li
             residual = full @ normal + offset
             near = (np.abs(residual) < band) & (np.abs(full_normals @ normal) >= min_cos)
             normal, offset = _fit_plane(full[near])
-            spread = 1.4826 * np.median(np.abs(full[near] @ normal + offset))
+            spread = robust_sigma(full[near] @ normal + offset)
             band = float(np.clip(3.0 * spread, params.min_refit_band_m, params.refit_band_m))
         return (normal, offset, near) if offset >= 0 else (-normal, -offset, near)
 
@@ -453,7 +453,7 @@ def extract_planes(cloud: SceneCloud, params: PlaneParams = PlaneParams()) -> li
             normal, offset, near = refit(normal, offset)
             support += twin.support
         residual = np.abs(full[near] @ normal + offset)
-        planes.append(Plane(normal, offset, support, float(1.4826 * np.median(residual))))
+        planes.append(Plane(normal, offset, support, robust_sigma(residual)))
     return planes
 
 
@@ -693,7 +693,7 @@ def level_planes(cloud: SceneCloud, up: np.ndarray, params: PlaneParams) -> list
         if len(members) < params.min_plane_voxels:
             continue
         height = float(np.median(members))
-        spread = float(1.4826 * np.median(np.abs(members - height)))
+        spread = robust_sigma(members - height)
         planes.append(Plane(up, -height, len(members), spread))
     return sorted(planes, key=lambda p: -p.support)
 
@@ -717,11 +717,11 @@ def support_surfaces(
     up = -gravity.down
     stride = params.mask_stride_px
     points, usable, normals = (a[::stride, ::stride] for a in (cloud.points_m, cloud.usable, cloud.normals))
-    model_tolerance = np.maximum(0.01, 3 * depth_noise_sigma_m(scene.depth_m[::stride, ::stride]))
+    model_tolerance = reading_tolerance_m(scene.depth_m[::stride, ::stride])
     kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * (3 // stride) + 1,) * 2)
     full_size = (scene.intrinsics.width, scene.intrinsics.height)
     full_heights = cloud.points_m @ up
-    full_tolerance = np.maximum(0.01, 3 * depth_noise_sigma_m(scene.depth_m))
+    full_tolerance = reading_tolerance_m(scene.depth_m)
     surfaces: list[SupportSurface] = []
     taken = np.zeros(usable.shape, dtype=bool)
     heights = points @ up

@@ -21,7 +21,7 @@ from shapely.geometry import Polygon
 from scene3d.geometry import PlaneCoordinates, SupportSurface
 from scene3d.objects import ObjectAsset, RestingPose
 from scene3d.scene import Scene
-from scene3d.sensor import depth_noise_sigma_m
+from scene3d.sensor import reading_tolerance_m
 
 POSITIONS = ("area", "pixels")
 """How base centres may be drawn (see PlacementParams.positions)."""
@@ -156,7 +156,7 @@ def _plane_evidence(
         crossing_z = -surface.offset_m / (rays @ surface.normal)  # <= 0: never, or behind the camera
     crossing_uv = surface.to_plane_uv(rays * np.where(crossing_z > 0, crossing_z, 0.0)[:, None])
     near = (crossing_z > 0) & shapely.contains_xy(hull.buffer(0.5), crossing_uv[:, 0], crossing_uv[:, 1])
-    tolerance = np.maximum(clearance_m, 3.0 * depth_noise_sigma_m(np.where(near, crossing_z, 0.0)))
+    tolerance = reading_tolerance_m(np.where(near, crossing_z, 0.0), clearance_m)
     beyond = near & (points_m[:, 2] > crossing_z + tolerance)
     foot = surface.to_plane_uv(points_m)
     standing = (surface.height_m(points_m) > clearance_m) & shapely.contains_xy(hull, foot[:, 0], foot[:, 1])

@@ -37,6 +37,21 @@ def depth_noise_sigma_m(depth_m: np.ndarray | float) -> np.ndarray | float:
     return 0.0012 + 0.0019 * (np.asarray(depth_m) - 0.4) ** 2
 
 
+def reading_tolerance_m(
+    depth_m: np.ndarray | float, floor_m: float = 0.01, sigmas: float = 3.0
+) -> np.ndarray:
+    """How far (metres) a point may lie from a reading at z-depth ``depth_m`` and still count as
+    on it: ``sigmas`` times the sensor's noise there, at least ``floor_m``. The one tolerance of
+    visibility, support and plane membership."""
+    return np.maximum(floor_m, sigmas * depth_noise_sigma_m(depth_m))
+
+
+def robust_sigma(residuals: np.ndarray) -> float:
+    """The standard deviation a normal spread of ``residuals`` about 0 would have, from their
+    median absolute value (1.4826 median |r|), robust to outliers."""
+    return float(1.4826 * np.median(np.abs(residuals)))
+
+
 def fill_depth_holes(depth_m: np.ndarray) -> np.ndarray:
     """Depth (H, W) with every hole set to the depth of its nearest pixel with a reading."""
     holes = depth_m <= NO_READING

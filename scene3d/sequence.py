@@ -66,7 +66,7 @@ from scene3d.pipeline import CompositeParams, ScenePreparation, compose_objects,
 from scene3d.placement import Placement, choose_rest, cylinders_meet, disc_points, upright_pose
 from scene3d.render import Lighting, RenderedObject, Renderer, render_object
 from scene3d.scene import Scene
-from scene3d.sensor import DepthSensor, depth_noise_sigma_m, measure_depth_sensor
+from scene3d.sensor import DepthSensor, measure_depth_sensor, reading_tolerance_m
 
 
 class Frame(Protocol):
@@ -459,9 +459,7 @@ def world_shadow_light(
         outline = footprint_outline(cv2.convexHull(uv))
         falloff = params.falloff_m(item.footprint_radius_m)
         reach = item.footprint_radius_m + 4 * falloff
-        close = np.abs(surface.height_m(points)) < np.maximum(
-            tolerance_m, 3 * depth_noise_sigma_m(scene.depth_m)
-        )
+        close = np.abs(surface.height_m(points)) < reading_tolerance_m(scene.depth_m, tolerance_m)
         close &= scene.valid_depth
         plane_uv = surface.to_plane_uv(points[close])
         nearby = np.linalg.norm(plane_uv - item.base_uv_m, axis=1) < reach
@@ -589,7 +587,7 @@ def base_residuals_m(
     (the base out of view or hidden)."""
     k = scene.intrinsics
     depths = scene.depth_m[scene.valid_depth]
-    tolerance = np.maximum(0.015, 3 * depth_noise_sigma_m(depths))
+    tolerance = reading_tolerance_m(depths, 0.015)
     points = _to_world(world_from_camera, k.backproject(scene.depth_m.astype(np.float64))[scene.valid_depth])
     residuals: list[float | None] = []
     for item in objects:

@@ -42,7 +42,6 @@ from scene3d.timing import stage
 
 POSITIONS_2D = ("RP", "SP")
 BLENDS_2D = {"SI": "none", "BL": "poisson"}
-SCALES_2D = ("RS", "SS", "SF")
 PAPER_VARIANTS = tuple(f"{p}-{b}-{s}" for p in POSITIONS_2D for b in ("SI", "BL") for s in ("RS", "SS"))
 """The paper's eight variants, RP-SI-RS ... SP-BL-SS."""
 

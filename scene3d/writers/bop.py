@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 import trimesh
+from scipy.spatial.distance import pdist
 
 from scene3d.annotate import Annotation
 from scene3d.camera import Intrinsics
@@ -73,7 +74,7 @@ def model_info(asset: ObjectAsset) -> dict:
     """The ``models_info.json`` entry of an asset: diameter and extent, millimetres."""
     vertices = asset.mesh.vertices * 1000.0
     hull = trimesh.Trimesh(vertices, asset.mesh.faces, process=False).convex_hull.vertices
-    diameter = max(float(np.linalg.norm(hull - point, axis=1).max()) for point in hull)
+    diameter = float(pdist(hull).max())
     low, high = vertices.min(axis=0), vertices.max(axis=0)
     info = {"diameter": round(diameter, 6)}
     for axis, name in enumerate("xyz"):
