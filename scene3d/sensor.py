@@ -176,6 +176,22 @@ def _incidence_deg(depth_m: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
     return np.where(length > 0, np.degrees(np.arccos(np.clip(cosine, 0.0, 1.0))), 0.0)
 
 
+def _object_incidence_deg(depth_m: np.ndarray, mine: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
+    """:func:`_incidence_deg` (h, w) at the pixels of ``mine`` (h, w) bool, computed on each
+    connected region's own box (2 px beyond it, so the central differences are those of the
+    whole window); 0 elsewhere."""
+    incidence = np.zeros(mine.shape)
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(mine.astype(np.uint8), connectivity=8)
+    height, width = mine.shape
+    for region, (x, y, w, h, _) in enumerate(stats[1:count], start=1):
+        top, bottom, left, right = max(y - 2, 0), min(y + h + 2, height), max(x - 2, 0), min(x + w + 2, width)
+        box = (slice(top, bottom), slice(left, right))
+        camera = intrinsics.window(left, top, right - left, bottom - top)
+        inside = labels[box] == region
+        incidence[box][inside] = _incidence_deg(depth_m[box], camera)[inside]
+    return incidence
+
+
 def simulate_readings(
     exact_depth_m: np.ndarray,
     objects: np.ndarray,
@@ -202,7 +218,9 @@ def simulate_readings(
     step = sensor.quantum_at(noisy)
     readings = np.round(noisy / step) * step
     camera = intrinsics.window(left, top, right - left, bottom - top)
-    grazing = np.clip((_incidence_deg(window, camera)[mine] - sensor.grazing_deg) / 15.0, 0.0, 1.0)
+    grazing = np.clip(
+        (_object_incidence_deg(window, mine, camera)[mine] - sensor.grazing_deg) / 15.0, 0.0, 1.0
+    )
     edge = depth_edges(np.where(mine | (window > 0), window, 0.0))[mine] | _beside_hole(window, mine)
     dropped = (rng.random(z.shape) < grazing) | (edge & (rng.random(z.shape) < sensor.edge_hole_share))
     window[mine] = np.where(dropped, NO_READING, readings).astype(np.float32)
