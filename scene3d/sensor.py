@@ -37,6 +37,21 @@ def depth_noise_sigma_m(depth_m: np.ndarray | float) -> np.ndarray | float:
     return 0.0012 + 0.0019 * (np.asarray(depth_m) - 0.4) ** 2
 
 
+def reading_tolerance_m(
+    depth_m: np.ndarray | float, floor_m: float = 0.01, sigmas: float = 3.0
+) -> np.ndarray:
+    """How far (metres) a point may lie from a reading at z-depth ``depth_m`` and still count as
+    on it: ``sigmas`` times the sensor's noise there, at least ``floor_m``. The one tolerance of
+    visibility, support and plane membership."""
+    return np.maximum(floor_m, sigmas * depth_noise_sigma_m(depth_m))
+
+
+def robust_sigma(residuals: np.ndarray) -> float:
+    """The standard deviation a normal spread of ``residuals`` about 0 would have, from their
+    median absolute value (1.4826 median |r|), robust to outliers."""
+    return float(1.4826 * np.median(np.abs(residuals)))
+
+
 def fill_depth_holes(depth_m: np.ndarray) -> np.ndarray:
     """Depth (H, W) with every hole set to the depth of its nearest pixel with a reading."""
     holes = depth_m <= NO_READING
@@ -161,6 +176,22 @@ def _incidence_deg(depth_m: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
     return np.where(length > 0, np.degrees(np.arccos(np.clip(cosine, 0.0, 1.0))), 0.0)
 
 
+def _object_incidence_deg(depth_m: np.ndarray, mine: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
+    """:func:`_incidence_deg` (h, w) at the pixels of ``mine`` (h, w) bool, computed on each
+    connected region's own box (2 px beyond it, so the central differences are those of the
+    whole window); 0 elsewhere."""
+    incidence = np.zeros(mine.shape)
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(mine.astype(np.uint8), connectivity=8)
+    height, width = mine.shape
+    for region, (x, y, w, h, _) in enumerate(stats[1:count], start=1):
+        top, bottom, left, right = max(y - 2, 0), min(y + h + 2, height), max(x - 2, 0), min(x + w + 2, width)
+        box = (slice(top, bottom), slice(left, right))
+        camera = intrinsics.window(left, top, right - left, bottom - top)
+        inside = labels[box] == region
+        incidence[box][inside] = _incidence_deg(depth_m[box], camera)[inside]
+    return incidence
+
+
 def simulate_readings(
     exact_depth_m: np.ndarray,
     objects: np.ndarray,
@@ -187,7 +218,9 @@ def simulate_readings(
     step = sensor.quantum_at(noisy)
     readings = np.round(noisy / step) * step
     camera = intrinsics.window(left, top, right - left, bottom - top)
-    grazing = np.clip((_incidence_deg(window, camera)[mine] - sensor.grazing_deg) / 15.0, 0.0, 1.0)
+    grazing = np.clip(
+        (_object_incidence_deg(window, mine, camera)[mine] - sensor.grazing_deg) / 15.0, 0.0, 1.0
+    )
     edge = depth_edges(np.where(mine | (window > 0), window, 0.0))[mine] | _beside_hole(window, mine)
     dropped = (rng.random(z.shape) < grazing) | (edge & (rng.random(z.shape) < sensor.edge_hole_share))
     window[mine] = np.where(dropped, NO_READING, readings).astype(np.float32)
