@@ -126,6 +126,7 @@ def test_sensor_matching_gives_objects_the_background_blur_and_noise() -> None:
 CENTIMETRES = st.integers(-200, 200).map(lambda v: v / 100)  # shapely itself fails on subnormals
 
 
+@pytest.mark.slow
 @given(
     hnp.arrays(np.float64, (7, 2), elements=CENTIMETRES.filter(lambda v: abs(v) <= 1)),
     hnp.arrays(np.float64, (30, 2), elements=CENTIMETRES),

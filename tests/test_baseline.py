@@ -179,6 +179,7 @@ def test_si_pastes_the_crop_and_bl_changes_only_the_pasted_pixels() -> None:
             assert not np.all(composite.rgb[pasted] == (200, 30, 30))
 
 
+@pytest.mark.slow
 def test_mesh_views_cover_the_turntable_and_elevations_at_their_median_depth(renderer) -> None:
     can = soda_can(0)
     views = object_views(can, renderer)

@@ -131,6 +131,7 @@ def test_a_tiny_minimum_size_and_a_long_range_allow_far_objects(renderer) -> Non
     assert max(p.pose[2, 3] for p in composite.placements) > 3.5
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("camera", ["steep-desk", "cart-height"])
 def test_planes_and_place_from_the_command_line_stand_objects_on_the_furniture(
     capsys, tmp_path, camera: str

@@ -41,6 +41,7 @@ def demo_out(tmp_path_factory) -> Path:
     return out
 
 
+@pytest.mark.slow
 def test_place_writes_a_dataset_pycocotools_reads(demo_out: Path) -> None:
     for sub, suffix in (("images", "png"), ("instances", "png"), ("depth", "png"), ("previews", "jpg")):
         assert sorted(p.name for p in (demo_out / sub).iterdir()) == [f"000000.{suffix}", f"000001.{suffix}"]
@@ -89,6 +90,7 @@ MEASURED = {"compare/timing.json", "compare/timing.html"}
 """The measured throughput of the comparison: the only files that differ run to run."""
 
 
+@pytest.mark.slow
 def test_same_seed_same_bytes(demo_out: Path, tmp_path: Path) -> None:
     again = tmp_path / "again"
     assert main([*DEMO_ARGS, "--out", str(again)]) == 0
@@ -168,6 +170,7 @@ def test_a_scene_with_no_floor_or_table_names_gravity_and_the_fix(capsys, tmp_pa
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.slow
 def test_import_then_place_by_id(capsys, tmp_path: Path) -> None:
     data = tmp_path / "data"
     code, out, _ = run_cli(
@@ -203,6 +206,7 @@ def test_ids_cannot_name_paths(capsys, tmp_path: Path) -> None:
     assert not (tmp_path.parent / "escape").exists()
 
 
+@pytest.mark.slow
 def test_console_script_prints_no_traceback(tmp_path: Path) -> None:
     result = subprocess.run(
         [
@@ -232,6 +236,7 @@ def test_scenes_list_shows_the_built_in_scenes(capsys, tmp_path: Path) -> None:
     assert [line.split("\t")[0] for line in out.splitlines()] == BUILTIN_SCENES
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("scene_id", BUILTIN_SCENES)
 def test_place_works_on_every_built_in_scene(capsys, tmp_path: Path, scene_id: str) -> None:
     code, _, err = run_cli(

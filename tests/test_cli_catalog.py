@@ -107,6 +107,7 @@ def test_objects_list_on_a_fresh_clone(capsys, data: Path) -> None:
     )
 
 
+@pytest.mark.slow
 def test_imported_mesh_and_crop_are_placed(capsys, realdata: Path, data: Path, tmp_path: Path) -> None:
     banana = realdata / "meshes/ycb_banana/textured_simple_reoriented.obj"
     code, out, _ = run_cli(

@@ -19,6 +19,8 @@ from scene3d.library import bottle, mug, soda_can
 from conftest import tabletop_scene
 from tests_support import run_cli
 
+pytestmark = pytest.mark.slow  # every test here takes seconds (see docs/testing.md)
+
 CHROMIUM = shutil.which("chromium")
 
 

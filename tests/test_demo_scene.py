@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from scene3d.geometry import analyse_scene
 from scene3d.io.catalog import load_scene
 from scene3d.synth.demo_rooms import make_scene
 
 
+@pytest.mark.slow
 def test_generator_reproduces_the_committed_scene() -> None:
     made = make_scene()
     committed = load_scene("demo_kitchen_0001")

@@ -37,6 +37,8 @@ from scene3d.jobs.generate import JobConfig, generate
 
 from tests_support import run_cli
 
+pytestmark = pytest.mark.slow  # every test here takes seconds (see docs/testing.md)
+
 
 def test_decoding_perfect_outputs_gives_back_the_boxes() -> None:
     boxes = np.array([[10.0, 20.0, 40.0, 60.0], [150.0, 100.0, 30.0, 22.0], [200.0, 30.0, 64.0, 80.0]])

@@ -42,6 +42,8 @@ JOB = JobConfig(
     seed=21,
     formats=("coco", "bop"),
 )
+
+pytestmark = pytest.mark.slow  # every test here takes seconds (see docs/testing.md)
 ARGS = [
     "generate", "--scenes", "demo_kitchen_0001", "--assets", "soda_can,mug", "--images", "6",
     "--per-image", "3", "--seed", "21", "--formats", "coco,bop",

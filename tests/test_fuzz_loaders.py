@@ -131,6 +131,7 @@ def test_scene_folder_field_values(scratch: Path, key: str, value: object) -> No
     loads_or_says_why(lambda: load_scene_folder(folder), folder)
 
 
+@pytest.mark.slow
 @FUZZ
 @given(st.sampled_from(["color.png", "depth.png", "labels.png"]), st.data())
 def test_scene_folder_images(scratch: Path, name: str, data) -> None:
@@ -200,6 +201,7 @@ def test_object_folders(scratch: Path, object_folder: Path, data) -> None:
     loads_or_says_why(lambda: load_object(folder), folder)
 
 
+@pytest.mark.slow
 @FUZZ
 @given(st.sampled_from(["obj", "ply"]), st.data())
 def test_meshes(scratch: Path, suffix: str, data) -> None:
@@ -264,6 +266,7 @@ def test_scene_json_nesting_is_bounded(scratch: Path, depth: int, opener: str) -
         assert nesting(load_scene_folder(folder).metadata) == 1 + depth
 
 
+@pytest.mark.slow
 @FUZZ
 @given(st.integers(-64, 64))
 def test_json_files_are_read_only_up_to_their_size_limit(scratch: Path, monkeypatch, margin: int) -> None:

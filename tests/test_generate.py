@@ -30,6 +30,8 @@ JOB = JobConfig(
     formats=("coco", "yolo", "voc", "bop"),
 )
 
+pytestmark = pytest.mark.slow  # every test here takes seconds (see docs/testing.md)
+
 
 @pytest.fixture(scope="module")
 def one_worker(tmp_path_factory) -> Path:

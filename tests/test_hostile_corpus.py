@@ -90,6 +90,7 @@ def test_import_folder_writes_a_member_under_the_new_scene_however_its_path_is_s
     assert sorted(p.name for p in (tmp_path / "data" / "scenes").iterdir()) == ["attacker", "victim"]
 
 
+@pytest.mark.slow
 def test_resume_never_writes_through_a_symbolic_link_out_of_the_output(capsys, tmp_path: Path) -> None:
     out, outside = tmp_path / "out", tmp_path / "outside"
     args = ["generate", "--scenes", "demo_shelf_0001", *JOB, "--out", str(out)]
@@ -108,6 +109,7 @@ def test_resume_never_writes_through_a_symbolic_link_out_of_the_output(capsys, t
 # -- data loss by --overwrite ---------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_an_overwrite_that_fails_keeps_the_old_output(capsys, tmp_path: Path, monkeypatch) -> None:
     out = tmp_path / "out"
     args = ["generate", "--scenes", "demo_shelf_0001", *JOB, "--out", str(out)]
@@ -193,6 +195,7 @@ def test_a_mesh_without_volume_is_refused_at_import(
     assert not (tmp_path / "data").exists()
 
 
+@pytest.mark.slow
 def test_resting_poses_of_a_mesh_with_no_centre_of_mass_are_found_in_bounded_time(tmp_path: Path) -> None:
     """A tent of two triangles, each also facing the other way: zero volume, so trimesh's centre
     of mass is NaN and its stable-pose search looped for ever; its hull is a solid tetrahedron."""
@@ -238,6 +241,7 @@ def resume_args(out: Path) -> list[str]:
     ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "damage",
     ["delete-image", "truncate-image", "truncate-record", "delete-bop-mask"],
@@ -260,6 +264,7 @@ def test_resume_redoes_what_is_missing_or_damaged(
     assert_same_tree(finished, out)
 
 
+@pytest.mark.slow
 def test_a_damaged_job_file_is_one_line(capsys, tmp_path: Path, finished: Path) -> None:
     out = tmp_path / "out"
     shutil.copytree(finished, out)
@@ -269,6 +274,7 @@ def test_a_damaged_job_file_is_one_line(capsys, tmp_path: Path, finished: Path) 
     one_line_error(err, "job.json: not valid JSON", "start again with --overwrite")
 
 
+@pytest.mark.slow
 def test_resume_refuses_a_scene_changed_since_the_job_started(capsys, tmp_path: Path) -> None:
     data, out = data_args(tmp_path), tmp_path / "out"
     assert run_cli(capsys, *data, "import", "folder", str(SHELF), "--id", "room")[0] == 0
@@ -287,6 +293,7 @@ def test_resume_refuses_a_scene_changed_since_the_job_started(capsys, tmp_path: 
 # -- signals ----------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_sigterm_during_place_leaves_no_staging_folder(tmp_path: Path) -> None:
     out = tmp_path / "out"
     command = [sys.executable, "-m", "scene3d", "place", "--scene", "demo_shelf_0001", "--images", "40"]
@@ -305,6 +312,7 @@ def test_sigterm_during_place_leaves_no_staging_folder(tmp_path: Path) -> None:
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.slow
 def test_place_on_a_full_disk_does_not_offer_a_resume_it_lacks(capsys, tmp_path: Path, monkeypatch) -> None:
     monkeypatch.setattr(scene3d.io.files, "os", FullDisk(20_000))
     code, _, err = run_cli(
@@ -440,6 +448,7 @@ def test_no_traceback_and_no_warning_where_one_line_is_promised(
     assert listing(tmp_path) == before, "bad input must leave nothing behind"
 
 
+@pytest.mark.slow
 def test_a_gravity_whose_norm_overflows_is_scaled_first(capsys, tmp_path: Path) -> None:
     args, _, _ = overflowing_gravity(tmp_path)
     with warnings.catch_warnings(record=True) as caught:
@@ -466,6 +475,7 @@ def unwritable_folder(tmp: Path) -> Path:
     pytest.skip("no folder here refuses root's writes")
 
 
+@pytest.mark.slow
 def test_an_unwritable_output_is_one_line(capsys, tmp_path: Path) -> None:
     target = unwritable_folder(tmp_path) / f"scene3d_out_{os.getpid()}"
     for command in (
@@ -609,6 +619,7 @@ SILENT = {
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(SILENT))
 def test_wrong_input_is_refused_in_one_line(capsys, tmp_path: Path, name: str) -> None:
     args, names, problem = SILENT[name](tmp_path)
@@ -619,6 +630,7 @@ def test_wrong_input_is_refused_in_one_line(capsys, tmp_path: Path, name: str) -
     assert listing(tmp_path) == before
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("category", ["no", "yes", "null", "1", "[x]", "a: b"])
 def test_any_category_reads_back_from_data_yaml_as_itself(capsys, tmp_path: Path, category: str) -> None:
     assert run_cli(capsys, *crop_import(tmp_path, "0.2", category))[0] == 0
@@ -644,6 +656,7 @@ def test_a_yaml_alias_bomb_is_refused_in_a_short_line(capsys, tmp_path: Path) ->
     assert len(err) < 300
 
 
+@pytest.mark.slow
 def test_an_image_over_the_pixel_budget_is_refused_from_its_header(capsys, tmp_path: Path) -> None:
     scene = scene_copy(tmp_path)
     (scene / "color.png").write_bytes(png_declaring(9000, 9000, real=True))  # 81 million pixels

@@ -150,6 +150,7 @@ def test_ycb_banana_imports_with_its_texture(realdata) -> None:
     assert red > blue + 40 and green > blue + 40
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("view", BIGBIRD_VIEWS)
 def test_bigbird_refined_mask_covers_the_product_not_the_turntable(realdata, view: str) -> None:
     folder = realdata / "objects" / "bigbird"
@@ -165,6 +166,7 @@ def test_bigbird_refined_mask_covers_the_product_not_the_turntable(realdata, vie
     assert (given & refined).sum() / (given | refined).sum() > 0.85
 
 
+@pytest.mark.slow
 def test_bigbird_crop_imports_as_a_sprite_of_its_real_height(realdata) -> None:
     folder = realdata / "objects" / "bigbird" / "honey_bunches"
     sprite = import_crop(folder / "NP1_123.jpg", folder / "NP1_123.pbm", 0.27, "honey_bunches", "cereal_box")

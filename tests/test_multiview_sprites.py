@@ -96,6 +96,7 @@ def test_the_2d_baseline_pastes_every_photograph_of_a_multi_view_sprite(renderer
     assert [v.rgba.shape[0] for v in views] == [60, 50, 40]
 
 
+@pytest.mark.slow
 def test_bigbird_photographs_import_as_one_multi_view_sprite(capsys, tmp_path, realdata) -> None:
     """honey_bunches (NP1, NP2) and mahatma_rice (NP1, NP5): each camera's view at its elevation,
     every view at one pixel scale, stored and read back as imported, then placed by a camera."""

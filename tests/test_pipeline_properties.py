@@ -19,6 +19,8 @@ from scene3d.scene import Scene
 
 from scenes import room_frame
 
+pytestmark = pytest.mark.slow  # every test here takes seconds (see docs/testing.md)
+
 ASSETS = [soda_can(v) for v in range(3)] + [mug(1), cereal_box(0), bottle(2)]
 SCENES: dict[str, tuple[Scene, object]] = {}
 

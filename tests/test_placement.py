@@ -57,6 +57,7 @@ def to_world(points_m: np.ndarray) -> np.ndarray:
     return points_m @ WORLD_FROM_CAMERA[:3, :3].T + WORLD_FROM_CAMERA[:3, 3]
 
 
+@pytest.mark.slow
 def test_cans_stand_on_the_table_or_the_crate_never_through_it() -> None:
     scene = room_with_crate()
     geometry = analyse_scene(scene)
@@ -84,6 +85,7 @@ def test_a_full_table_runs_out_of_free_spots() -> None:
     assert ran_out and 20 < len(placements) < 400
 
 
+@pytest.mark.slow
 def test_a_full_table_reports_its_shortfall(renderer) -> None:
     scene = room_with_crate()
     params = CompositeParams(placement=PlacementParams(positions="pixels"), sensor=None)

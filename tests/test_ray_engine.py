@@ -22,6 +22,8 @@ JOB = JobConfig(
     formats=("coco", "yolo", "bop"),
 )
 
+pytestmark = pytest.mark.slow  # every test here takes seconds (see docs/testing.md)
+
 
 @pytest.fixture(scope="module")
 def local_ray():

@@ -19,6 +19,7 @@ from scene3d.placement import PlacementParams
 from conftest import tabletop_scene
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("positions", ["pixels", "area"])
 def test_cans_rest_on_the_real_table(realdata, renderer, positions: str) -> None:
     scene = tabletop_scene(realdata, 0)
@@ -64,6 +65,7 @@ def test_cans_rest_on_the_real_table(realdata, renderer, positions: str) -> None
         assert abs(np.median(surface.height_m(local))) < 0.01
 
 
+@pytest.mark.slow
 def test_cans_on_the_real_table_stand_behind_its_clutter(realdata, renderer) -> None:
     scene = tabletop_scene(realdata, 0)
     geometry = analyse_scene(scene)
@@ -111,6 +113,7 @@ def dining_folder(realdata, tmp_path, depth: str = "depth_raw.png"):
     return folder
 
 
+@pytest.mark.slow
 def test_the_glossy_dining_table_with_raw_depth_is_one_surface_and_carries_the_objects(
     realdata, tmp_path, renderer
 ) -> None:

@@ -78,6 +78,7 @@ def test_object_pixels_get_noise_steps_and_dropouts_and_a_projector_shadow() -> 
     assert np.all(read[~objects & (np.arange(320)[None, :] > 120)] == 3.0)  # nothing else changes
 
 
+@pytest.mark.slow
 def test_sensor_depth_leaves_colour_and_annotations_exact(renderer) -> None:
     scene = load_scene("demo_kitchen_0001")
     geometry = analyse_scene(scene)
@@ -113,6 +114,7 @@ def test_sensor_depth_leaves_colour_and_annotations_exact(renderer) -> None:
     assert np.all(true.depth_m[changed & ~objects] == 0)
 
 
+@pytest.mark.slow
 def test_no_sensor_depth_writes_the_exact_object_depth(capsys, tmp_path) -> None:
     """``--no-sensor-depth`` (``sensor_depth: false`` in job.json) gives the same objects, with
     their exact depth: no dropouts on them, and no projector shadow beside them (the sensor's

@@ -41,6 +41,8 @@ HALF_NYU = Intrinsics(259.43, 259.735, 162.79, 126.87, 320, 240)
 PATH = camera_path(
     CameraPose((1.15, 0.45, 1.45), 28.0, 14.0, 0.0), CameraPose((2.45, 0.45, 1.45), 28.0, -14.0, 0.0), 30
 )
+
+pytestmark = pytest.mark.slow  # every test here takes seconds (see docs/testing.md)
 BEHIND_THE_JAR = (1.58, 1.84)  # the kitchen island's jar stands at (1.6, 1.67): a can behind it
 
 

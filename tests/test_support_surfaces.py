@@ -59,6 +59,7 @@ def test_free_height_is_the_space_under_an_overhang() -> None:
     assert table.free_height_m is None  # nothing above a table top but a few boxes
 
 
+@pytest.mark.slow
 def test_tabletop_table_is_found_in_all_five_frames(realdata) -> None:
     offsets = []
     for frame in range(5):

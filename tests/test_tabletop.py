@@ -21,6 +21,8 @@ from scene3d.synth.tabletop import (
     world_from_camera,
 )
 
+pytestmark = pytest.mark.slow  # every test here takes seconds (see docs/testing.md)
+
 ROOMS = {scene_id.split("_")[1]: maker for scene_id, maker in SCENES.items()}
 
 

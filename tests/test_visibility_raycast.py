@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import replace
 
 import numpy as np
+import pytest
 
 from scene3d.camera import Intrinsics
 from scene3d.geometry import analyse_scene
@@ -21,6 +22,8 @@ from scene3d.scene import Scene
 from scene3d.synth.raycast import box, raycast
 
 from scenes import NYU, camera_pose
+
+pytestmark = pytest.mark.slow  # every test here takes seconds (see docs/testing.md)
 
 WORLD_FROM_CAMERA = camera_pose((0.0, -0.2, 1.3), 40.0)
 ROOM = [

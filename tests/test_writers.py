@@ -56,6 +56,7 @@ def coco_boxes(out: Path) -> tuple[dict, dict[int, list]]:
     return coco, boxes
 
 
+@pytest.mark.slow
 def test_yolo_labels_are_the_normalised_visible_boxes(dataset: Path) -> None:
     coco, boxes = coco_boxes(dataset)
     names = [c["name"] for c in coco["categories"]]
