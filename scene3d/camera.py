@@ -45,6 +45,14 @@ class Intrinsics:
         u, v = np.meshgrid(np.arange(self.width) + offset_px[0], np.arange(self.height) + offset_px[1])
         return np.stack([(u - self.cx) / self.fx, (v - self.cy) / self.fy, np.ones(u.shape)], axis=-1)
 
+    def rays_through(self, pixels_uv: np.ndarray) -> np.ndarray:
+        """Ray directions (N, 3) with z = 1 through pixel positions (N, 2) (u = column, pixel
+        centres at integers), float64."""
+        uv = np.asarray(pixels_uv, dtype=np.float64)
+        return np.stack(
+            [(uv[:, 0] - self.cx) / self.fx, (uv[:, 1] - self.cy) / self.fy, np.ones(len(uv))], axis=1
+        )
+
     def backproject(self, depth_m: np.ndarray) -> np.ndarray:
         """Camera-frame points (H, W, 3) in metres from a z-depth image (H, W) in metres."""
         return self.pixel_rays() * depth_m[..., None]

@@ -566,9 +566,7 @@ def plane_frame(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _rays_to_plane(k: Intrinsics, pixels_uv: np.ndarray, normal: np.ndarray, offset: float) -> np.ndarray:
     """Intersections (N, 3) of the rays through pixel centres (N, 2) with a plane."""
-    rays = np.stack(
-        [(pixels_uv[:, 0] - k.cx) / k.fx, (pixels_uv[:, 1] - k.cy) / k.fy, np.ones(len(pixels_uv))], axis=1
-    )
+    rays = k.rays_through(pixels_uv)
     return rays * (-offset / (rays @ normal))[:, None]
 
 

@@ -225,9 +225,7 @@ def window_median_depth(depth_m: np.ndarray, u: int, v: int, window_px: int) -> 
 
 def base_point_m(intrinsics: Intrinsics, paste: Paste) -> np.ndarray:
     """Camera-frame point (3,) of a paste's bottom centre at its depth (the origin if it has none)."""
-    u, v = paste.base_px
-    ray = np.array([(u - intrinsics.cx) / intrinsics.fx, (v - intrinsics.cy) / intrinsics.fy, 1.0])
-    return ray * paste.depth_m
+    return intrinsics.rays_through(np.array([paste.base_px]))[0] * paste.depth_m
 
 
 def support_pixels(surface_masks: list[np.ndarray], kinds: list[str]) -> np.ndarray:
