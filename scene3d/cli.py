@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import math
 import os
 import signal
 import sys
@@ -25,15 +26,16 @@ from scene3d.baseline.compare import compare
 from scene3d.baseline.paste import PAPER_VARIANTS, Variant, parse_variant
 from scene3d.compose import BLENDERS, HolePolicy
 from scene3d.detection.params import MODELS, AugmentParams, TrainParams
-from scene3d.errors import STOP_SIGNALS, InputError, Interrupted, JobError, Scene3dError, one_line
+from scene3d.errors import STOP_SIGNALS, InputError, Interrupted, JobError, Scene3dError, excerpt, one_line
 from scene3d.geometry import analyse_scene
 from scene3d.io import catalog, nyu_labeled
 from scene3d.io.fetch import NYU_LABELED_URL, download
 from scene3d.io.files import check_apart, check_output_dir, json_bytes, staged_dir, write_member
 from scene3d.io.images import encode_png
+from scene3d.io.names import is_name
 from scene3d.io.nyu_raw import read_nyu_raw
 from scene3d.io.objects import UNITS_M, UP_AXES, import_crop, import_mesh, import_notes, import_views
-from scene3d.io.sunrgbd import frame_folders, read_sunrgbd_frame
+from scene3d.io.sunrgbd import frame_folders, frame_scene_id, read_sunrgbd_frame
 from scene3d.io.tum import TUM_INTRINSICS, read_tum_pair, read_tum_sequence
 from scene3d.jobs.engines import ENGINES
 from scene3d.jobs.generate import (
@@ -78,6 +80,13 @@ def _size(text: str) -> tuple[int, int]:
     if len(parts) != 2 or not all(p.isdigit() and int(p) >= 16 for p in parts):
         raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT of at least 16x16 pixels, got {text!r}")
     return int(parts[0]), int(parts[1])
+
+
+def _positive_metres(text: str) -> float:
+    value = float(text)
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a positive number of metres, got {text}")
+    return value
 
 
 def _fraction(text: str) -> float:
@@ -215,7 +224,7 @@ def _add_place(commands) -> None:
     )
     _add_variants_option(place)
     _add_composite_options(place)
-    _add_renamed(place, {"--objects": PER_IMAGE})
+    _add_renamed(place, {"--objects": PER_IMAGE, "--n": IMAGES})
 
 
 def _add_variants_option(parser: argparse.ArgumentParser) -> None:
@@ -477,7 +486,11 @@ IMAGES = "--images N (composites to make)"
 
 
 class _OneLineParser(argparse.ArgumentParser):
-    """Command-line mistakes get one line (and exit 2), as every other input problem does."""
+    """Command-line mistakes get one line (and exit 2), as every other input problem does.
+    Options are never abbreviated: an abbreviation could come to mean another option."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, allow_abbrev=False, **kwargs)
 
     def error(self, message: str) -> NoReturn:
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
@@ -542,7 +555,7 @@ def _add_sequence(commands) -> None:
         help="intrinsics of sequences without their own (TUM's sensors; default the PrimeSense one)",
     )  # fmt: skip
     sequence.add_argument(
-        "--max-pose-disagreement", type=float, default=defaults.max_pose_disagreement_m,
+        "--max-pose-disagreement", type=_positive_metres, default=defaults.max_pose_disagreement_m,
         help="refuse poses under which consecutive frames' readings land this many metres apart (median)",
     )  # fmt: skip
     sequence.add_argument("--workers", type=_positive_int, default=1, help="worker processes (default 1)")
@@ -655,6 +668,12 @@ def _sequence(args: argparse.Namespace) -> int:
         f"{summary['annotations']} annotations; poses "
         f"{summary['pose_source']}; {drift}"
     )
+    if summary["objects_placed"] < summary["objects_asked"]:
+        print(
+            f"scene3d: {summary['objects_placed']} of {summary['objects_asked']} objects placed: "
+            "the surfaces seen had no free spot for more",
+            file=sys.stderr,
+        )
     error = summary.get("pose_error_against_the_trajectory")
     if error is not None:
         print(
@@ -842,6 +861,19 @@ def _scenes_to_import(args: argparse.Namespace) -> tuple[Iterable[Scene], int | 
             if len(frames) != 1:
                 raise InputError(args.path, f"--id names one frame, but the folder holds {len(frames)}")
             return [read_sunrgbd_frame(frames[0], args.bfx_depth, args.scene_id)], 1
+        if not is_name(args.prefix):
+            raise InputError(
+                "--prefix",
+                f"{excerpt(args.prefix)} is not a valid id start (lowercase letters, digits, '_', '-')",
+            )
+        seen: dict[str, Path] = {}
+        for frame in frames:  # every id before anything is written: two frames must not share one
+            scene_id = frame_scene_id(frame, args.prefix)
+            if scene_id in seen:
+                raise InputError(
+                    frame, f"gets the id {scene_id} as {seen[scene_id]} does; import them apart with --id"
+                )
+            seen[scene_id] = frame
         return (read_sunrgbd_frame(f, args.bfx_depth, prefix=args.prefix) for f in frames), len(frames)
     camera = TUM_INTRINSICS[args.camera]
     if args.depth is None:
@@ -852,6 +884,9 @@ def _scenes_to_import(args: argparse.Namespace) -> tuple[Iterable[Scene], int | 
 
 
 def _import(args: argparse.Namespace) -> int:
+    _check_source_outside_catalog(
+        [args.rgb, args.depth] if args.format == "nyu-raw" else [args.path], args.data_dir
+    )
     if args.format == "folder":
         target = catalog.import_scene_folder(args.path, args.scene_id, args.data_dir, args.overwrite)
         print(f"imported {args.scene_id} into {target}")
@@ -883,27 +918,27 @@ def _objects(args: argparse.Namespace) -> int:
             print(f"{name}\t{origin}")
         return 0
     if args.action == "show":
-        (asset,) = catalog.load_objects([args.name], args.data_dir)
-        extents = asset.mesh.extents
-        print(
-            json.dumps(
-                {
-                    "name": asset.name,
-                    "category": asset.category,
-                    "kind": "sprite" if asset.is_sprite else "mesh",
-                    "views": [
-                        {"elevation_deg": v.elevation_deg, "azimuth_deg": v.azimuth_deg} for v in asset.views
-                    ],
-                    "extents_m": [round(float(v), 4) for v in extents],
-                    "height_m": round(asset.height_m, 4),
-                    "vertices": len(asset.mesh.vertices),
-                    "faces": len(asset.mesh.faces),
-                    "origin": catalog.list_objects(args.data_dir).get(asset.name, "built-in"),
-                },
-                indent=2,
-            )
-        )
+        assets = catalog.load_objects([args.name], args.data_dir)  # a built-in base name: its variants
+        origins = catalog.list_objects(args.data_dir)
+        shown = [
+            {
+                "name": asset.name,
+                "category": asset.category,
+                "kind": "sprite" if asset.is_sprite else "mesh",
+                "views": [
+                    {"elevation_deg": v.elevation_deg, "azimuth_deg": v.azimuth_deg} for v in asset.views
+                ],
+                "extents_m": [round(float(v), 4) for v in asset.mesh.extents],
+                "height_m": round(asset.height_m, 4),
+                "vertices": len(asset.mesh.vertices),
+                "faces": len(asset.mesh.faces),
+                "origin": origins.get(asset.name, "built-in"),
+            }
+            for asset in assets
+        ]
+        print(json.dumps(shown[0] if len(shown) == 1 else shown, indent=2))
         return 0
+    _check_source_outside_catalog([args.path, *([args.mask] if args.kind == "crop" else [])], args.data_dir)
     name = args.name or catalog.object_name_from(args.path)
     if args.kind == "mesh":
         asset = import_mesh(args.path, args.unit, name, args.category, args.up)
@@ -950,8 +985,32 @@ def main(argv: list[str] | None = None) -> int:
         args = _parser().parse_args(argv)
     except SystemExit as done:  # --help, --version, or a mistake already reported in one line
         return int(done.code or 0)
-    with _stop_signals_raise():
-        return _run(args)
+    try:
+        with _stop_signals_raise():
+            return _run(args)
+    except BrokenPipeError:  # the reader of stdout went away (`| head`): stop quietly, as cat does
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 128 + signal.SIGPIPE
+
+
+def _check_output_place(out: Path, data: Path | None) -> None:
+    """InputError unless ``out`` may be written whatever the command: not a symbolic link
+    (replacing it would replace the folder it points to), and apart from the catalog (the
+    data folder's scenes and objects, the built-in assets)."""
+    if Path(out).is_symlink():
+        raise InputError(out, "is a symbolic link; name the folder itself")
+    folder = catalog.data_dir(data)
+    check_apart(out, [folder / "scenes", folder / "objects", catalog.assets_dir()])
+
+
+def _check_source_outside_catalog(sources: list[Path], data: Path | None) -> None:
+    """InputError if an import's source lies inside the catalog: replacing the entry it is
+    in would delete it."""
+    folder = catalog.data_dir(data)
+    for source in sources:
+        for part in (folder / "scenes", folder / "objects"):
+            if Path(source).resolve().is_relative_to(part.resolve()):
+                raise InputError(source, f"lies inside the catalog ({part}); copy it elsewhere to import it")
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -971,6 +1030,8 @@ def _run(args: argparse.Namespace) -> int:
         "fetch": _fetch,
     }
     try:
+        if getattr(args, "out", None) is not None:
+            _check_output_place(args.out, args.data_dir)
         return handlers[args.command](args)
     except Scene3dError as error:
         print(f"scene3d: error: {one_line(str(error), sys.maxsize)}", file=sys.stderr)

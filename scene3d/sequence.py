@@ -344,6 +344,8 @@ class WorldPlacementParams:
         upright_probability: a mesh stands upright with this probability, else lies.
         max_depth_m: an object must stand within this distance of the camera in some frame.
         attempts_per_object: positions tried per object.
+        rejection_budget: objects given up (no free spot after the attempts) before placement
+            stops short of the count asked, as a full surface gives every further one up.
     """
 
     clearance_m: float = 0.02
@@ -351,6 +353,7 @@ class WorldPlacementParams:
     upright_probability: float = 0.8
     max_depth_m: float = 3.5
     attempts_per_object: int = 300
+    rejection_budget: int = 20
 
 
 def _draw_in(outline: shapely.Geometry, rng: np.random.Generator) -> np.ndarray:
@@ -377,7 +380,10 @@ def place_in_world(
         shapely.prepare(surface.outline)
     cameras = sequence.poses[:, :3, 3]
     placed: list[WorldObject] = []
+    given_up = 0
     for _ in range(count):
+        if given_up >= params.rejection_budget:
+            break
         asset = assets[int(rng.integers(len(assets)))]
         rest = choose_rest(asset, rng, params.upright_probability)
         radius = rest.footprint_radius_m + params.margin_m
@@ -414,6 +420,8 @@ def place_in_world(
                 WorldObject(asset, stand @ rest.transform, index, uv, rest.footprint_radius_m, rest.height_m)
             )
             break
+        else:
+            given_up += 1
     return placed
 
 

@@ -687,3 +687,161 @@ def test_a_redirect_loop_is_one_line(capsys, tmp_path: Path) -> None:
         )
     assert code == 2
     one_line_error(err, "/loop: download failed: HTTP 302")
+
+
+# -- found by the second hostile pass (2026-12-15) --------------------------------------------
+
+
+def catalog_with_a_scene(capsys, tmp: Path) -> Path:
+    """A data folder holding one imported scene, ``mine``; the folder."""
+    code, _, err = run_cli(capsys, *data_args(tmp), "import", "folder", str(SHELF), "--id", "mine")
+    assert code == 0, err
+    return tmp / "data"
+
+
+@pytest.mark.parametrize("where", ["data", "data/scenes", "data/scenes/mine", "data/objects"])
+def test_an_output_over_the_catalog_is_refused_and_the_catalog_kept(
+    capsys, tmp_path: Path, where: str
+) -> None:
+    data = catalog_with_a_scene(capsys, tmp_path)
+    before = listing(data)
+    place = ["place", "--scene", "demo_shelf_0001", "--per-image", "1", "--no-compare", "--overwrite"]
+    code, out, err = run_cli(capsys, *data_args(tmp_path), *place, "--out", str(tmp_path / where))
+    assert code == 2 and out == ""
+    one_line_error(err, "lies inside" if where == "data/scenes/mine" else "holds the input")
+    assert listing(data) == before
+
+
+def test_an_import_from_inside_the_catalog_is_refused_and_its_source_kept(capsys, tmp_path: Path) -> None:
+    data = catalog_with_a_scene(capsys, tmp_path)
+    source = data / "objects" / "selfsrc"
+    source.mkdir(parents=True)
+    cv2.imwrite(str(source / "crop.png"), np.full((60, 40, 3), 120, np.uint8))
+    mask = np.full((60, 40), 255, np.uint8)
+    mask[10:50, 10:30] = 0
+    cv2.imwrite(str(source / "mask.png"), mask)
+    before = listing(source)
+    args = ["objects", "import", "crop", str(source / "crop.png"), "--mask", str(source / "mask.png")]
+    code, _, err = run_cli(capsys, *data_args(tmp_path), *args, "--height-m", "0.2", "--category", "box",
+                           "--name", "selfsrc", "--overwrite")  # fmt: skip
+    assert code == 2
+    one_line_error(err, "crop.png", "lies inside the catalog")
+    assert listing(source) == before
+    scene = data / "scenes" / "mine"
+    code, _, err = run_cli(
+        capsys, *data_args(tmp_path), "import", "folder", str(scene), "--id", "mine", "--overwrite"
+    )
+    assert code == 2 and "lies inside the catalog" in err
+
+
+def test_an_output_that_is_a_symbolic_link_is_refused_and_its_target_kept(capsys, tmp_path: Path) -> None:
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    (elsewhere / "keep.txt").write_text("keep")
+    (tmp_path / "link").symlink_to(elsewhere)
+    place = [
+        "place",
+        "--scene",
+        "demo_shelf_0001",
+        "--no-compare",
+        "--overwrite",
+        "--out",
+        str(tmp_path / "link"),
+    ]
+    code, _, err = run_cli(capsys, *data_args(tmp_path), *place)
+    assert code == 2
+    one_line_error(err, "link", "is a symbolic link")
+    assert sorted(p.name for p in elsewhere.iterdir()) == ["keep.txt"]
+
+
+@pytest.mark.parametrize("base", ["mug", "soda_can"])
+def test_a_built_in_base_name_is_shown_whole_and_cannot_be_taken_by_an_import(
+    capsys, tmp_path: Path, base: str
+) -> None:
+    code, out, err = run_cli(capsys, *data_args(tmp_path), "objects", "show", base)
+    assert code == 0, err
+    shown = json.loads(out)
+    assert [s["name"] for s in shown] == [f"{base}_{v}" for v in range(len(shown))] and len(shown) >= 3
+    crop = tmp_path / "crop.png"
+    cv2.imwrite(str(crop), np.full((60, 40, 3), 120, np.uint8))
+    mask = np.full((60, 40), 255, np.uint8)
+    mask[10:50, 10:30] = 0
+    cv2.imwrite(str(tmp_path / "mask.png"), mask)
+    args = ["objects", "import", "crop", str(crop), "--mask", str(tmp_path / "mask.png"), "--height-m", "0.2"]
+    code, _, err = run_cli(capsys, *data_args(tmp_path), *args, "--category", "box", "--name", base)
+    assert code == 2
+    one_line_error(err, base, "is a built-in object name")
+
+
+@pytest.mark.parametrize("damage", ["records-is-a-file", "image-is-a-folder"])
+def test_resume_over_a_folder_where_a_file_belongs_names_it_in_one_line(
+    capsys, tmp_path: Path, damage: str
+) -> None:
+    out = tmp_path / "out"
+    job = ["generate", "--scenes", "demo_shelf_0001", *JOB, "--out", str(out)]
+    code, _, err = run_cli(capsys, *job)
+    assert code == 0, err
+    if damage == "records-is-a-file":
+        shutil.rmtree(out / "records")
+        (out / "records").write_text("x")
+        named = "records"
+    else:
+        (out / "images" / "000001.png").unlink()
+        (out / "images" / "000001.png").mkdir()
+        named = "000001.png"
+    code, _, err = run_cli(capsys, *job, "--resume")
+    assert code == 2
+    one_line_error(err, named, "--resume")
+
+
+@pytest.mark.parametrize(
+    "args, problem",
+    [
+        (["place", "--scene", "demo_shelf_0001", "--n", "2"], "--n is now --images"),
+        (["place", "--scene", "demo_shelf_0001", "--per", "2"], "unrecognized arguments: --per"),
+        (
+            ["sequence", "--scene", "x", "--max-pose-disagreement", "nan"],
+            "must be a positive number of metres",
+        ),
+    ],
+    ids=["old-n-in-place", "abbreviated-option", "nan-pose-limit"],
+)
+def test_option_mistakes_are_one_line(capsys, tmp_path: Path, args: list[str], problem: str) -> None:
+    code, out, err = run_cli(capsys, *args, "--out", str(tmp_path / "out"))
+    assert code == 2 and out == ""
+    one_line_error(err, problem)
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_sequence_id_that_is_no_id_is_refused(capsys, tmp_path: Path) -> None:
+    from scene3d.io.sequences import read_sequence_folder, write_sequence_folder
+    from scene3d.scene import Scene
+
+    from scenes import NYU, room_frame
+
+    frame, _ = room_frame()
+    write_sequence_folder("walk", [Scene("walk_0", frame.rgb, frame.depth_m, NYU)], None, tmp_path / "walk")
+    spec = json.loads((tmp_path / "walk" / "sequence.json").read_text())
+    (tmp_path / "walk" / "sequence.json").write_text(json.dumps({**spec, "id": "Bad\nId"}))
+    with pytest.raises(InputError, match="'id' must be a valid id"):
+        read_sequence_folder(tmp_path / "walk")
+
+
+@pytest.mark.slow
+def test_a_sequence_asked_for_more_objects_than_fit_stops_and_says_so(
+    capsys, tmp_path: Path, realdata
+) -> None:
+    scene = realdata / "sequences" / "icl_livingroom"
+    args = [
+        "sequence",
+        "--scene",
+        str(scene),
+        "--per-image",
+        "100000",
+        "--no-previews",
+        "--out",
+        str(tmp_path / "o"),
+    ]
+    code, _, err = run_cli(capsys, *args)
+    assert code == 0, err
+    assert "of 100000 objects placed: the surfaces seen had no free spot for more" in err

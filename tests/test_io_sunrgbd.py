@@ -234,3 +234,16 @@ def test_depth_size_must_match_the_image(tmp_path) -> None:
     with pytest.raises(InputError, match="depth is 320x240, the image 561x427") as error:
         read_sunrgbd_frame(folder)
     assert error.value.where == str(depth_path)
+
+
+def test_frames_that_would_share_an_id_or_a_bad_prefix_import_nothing(capsys, tmp_path) -> None:
+    root = tmp_path / "frames"
+    make_frame_folder(root / "a", "F1")
+    make_frame_folder(root / "b", "f1")  # folder names differing in case only: one id
+    data = ["--data-dir", str(tmp_path / "data")]
+    code, _, err = run_cli(capsys, *data, "import", "sunrgbd", str(root), "--overwrite")
+    assert code == 2 and err.count("\n") == 1
+    assert "gets the id sun_bedroom_f1 as" in err and "--id" in err
+    assert not (tmp_path / "data" / "scenes").exists()
+    code, _, err = run_cli(capsys, *data, "import", "sunrgbd", str(root / "a"), "--prefix", "../x")
+    assert code == 2 and "--prefix" in err and "is not a valid id start" in err

@@ -232,7 +232,7 @@ def import_object(
         raise InputError(
             f"object {excerpt(asset.name)}", "not a valid name (lowercase letters, digits, '_' and '-')"
         )
-    if asset.name in _builtin_object_names():
+    if asset.name in _builtin_object_names() or asset.name in TEXTURE_VARIANTS:
         raise InputError(f"object {asset.name!r}", "is a built-in object name; choose another name")
     target = data_dir(data) / "objects" / asset.name
     with staged_dir(target, overwrite) as staging:

@@ -43,6 +43,7 @@ from scene3d.io.files import (
 )
 from scene3d.io.folder import parse_intrinsics
 from scene3d.io.images import encode_png, read_image, read_rgb
+from scene3d.io.names import is_name, to_name
 from scene3d.io.tum import DEPTH_UNITS_PER_METRE, PRIMESENSE_DEFAULT, tum_frames
 from scene3d.scene import Scene
 
@@ -247,7 +248,12 @@ def read_sequence_folder(folder: Path) -> SequenceFiles:
     entries = spec.get("frames")
     if not isinstance(entries, list) or not entries:
         raise InputError(spec_path, "'frames' must be a non-empty list")
-    sequence_id = spec.get("id", folder.resolve().name)
+    sequence_id = spec.get("id", to_name(folder.resolve().name, "sequence"))
+    if not is_name(sequence_id):
+        raise InputError(
+            spec_path,
+            f"'id' must be a valid id (lowercase letters, digits, '_', '-'), got {excerpt(sequence_id)}",
+        )
     frames, poses = [], []
     for index, entry in enumerate(entries):
         if not isinstance(entry, dict) or not {"color", "depth"} <= set(entry) <= {

@@ -398,6 +398,7 @@ def _prepare_output(out: Path, config: JobConfig, inputs: dict, resume: bool, bo
         if not job_file.is_file():
             raise InputError(out, "has no job.json, so there is no job to resume")
         _check_resumable(job_file, config, inputs)
+        _check_layout(out)
         stored = RecordFiles(out, config.images)
         records = [stored.checked(index, bop_records) for index in range(config.images)]
         _remove_partial_files(out)
@@ -412,6 +413,21 @@ def _prepare_output(out: Path, config: JobConfig, inputs: dict, resume: bool, bo
     make_folder(out)
     write_member(out, "job.json", json_bytes({**_job_json(config), "inputs": inputs}))
     return [None] * config.images
+
+
+_FILE_SUFFIXES = (".json", ".png", ".jpg", ".txt", ".xml", ".yaml", ".ply")
+"""What the dataset's files end with: a folder so named stands where a file belongs."""
+
+
+def _check_layout(out: Path) -> None:
+    """InputError naming the first thing in a dataset to resume that the job could never write
+    over: ``records`` that is not a folder, or a folder named like one of its files."""
+    records = out / "records"
+    if records.exists() and not records.is_dir():
+        raise InputError(records, "is not a folder; remove it and --resume again (its images are redone)")
+    for folder in sorted(p for p in out.rglob("*") if p.is_dir() and not p.is_symlink()):
+        if folder.suffix.lower() in _FILE_SUFFIXES:
+            raise InputError(folder, "is a folder where the dataset keeps a file; remove it, then --resume")
 
 
 def _job_json(config: JobConfig) -> dict:
