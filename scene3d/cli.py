@@ -97,8 +97,14 @@ def _fraction(text: str) -> float:
 
 
 def _add_composite_options(parser: argparse.ArgumentParser) -> None:
-    """Options shared by ``place`` and ``generate``; unset ones keep the config's value."""
+    """Options shared by ``place``, ``compare`` and ``generate``; unset ones keep the config's value."""
     defaults = JobConfig(scenes=("-",))
+    parser.add_argument(
+        "--per-image",
+        type=_positive_int,
+        dest="objects_per_image",
+        help=f"objects per composite (default {defaults.objects_per_image})",
+    )
     parser.add_argument(
         "--formats",
         help=f"comma-separated annotation formats among {', '.join(FORMATS)} (COCO is always written)",
@@ -202,13 +208,6 @@ def _add_place(commands) -> None:
     )
     place.add_argument("--scene", required=True, help="scene id (see `scene3d scenes list`) or scene folder")
     place.add_argument(
-        "--per-image",
-        type=_positive_int,
-        default=4,
-        dest="objects_per_image",
-        help="objects per composite (default 4)",
-    )
-    place.add_argument(
         "--assets",
         default="soda_can",
         help="comma-separated object names (see `scene3d objects list`); a built-in base name such as "
@@ -244,13 +243,6 @@ def _add_compare(commands) -> None:
     compare.add_argument("--scene", required=True, help="scene id or scene folder")
     compare.add_argument("--images", type=_positive_int, default=4, help="composites per method (default 4)")
     compare.add_argument(
-        "--per-image",
-        type=_positive_int,
-        default=4,
-        dest="objects_per_image",
-        help="objects per composite (default 4)",
-    )
-    compare.add_argument(
         "--assets", default="soda_can,mug,cereal_box,bowl,bottle", help="comma-separated object names"
     )
     compare.add_argument(
@@ -271,9 +263,6 @@ def _add_generate(commands) -> None:
     )
     generate.add_argument("--assets", help="comma-separated object names (default soda_can)")
     generate.add_argument("--images", type=_positive_int, help="composites to make (default 1)")
-    generate.add_argument(
-        "--per-image", type=_positive_int, dest="objects_per_image", help="objects per composite (default 4)"
-    )
     generate.add_argument("--out", type=_path, required=True, help="output folder")
     generate.add_argument("--workers", type=_positive_int, default=1, help="worker processes (default 1)")
     generate.add_argument(

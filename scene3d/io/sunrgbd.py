@@ -139,7 +139,10 @@ def _scene_type(folder: Path) -> str | None:
 
 def frame_scene_id(folder: Path, prefix: str = "sun") -> str:
     """The id a frame folder's scene gets: ``<prefix>_<scene type>_<folder name>``, a valid name."""
-    scene_type = _scene_type(folder)
+    return _frame_id(folder, prefix, _scene_type(folder))
+
+
+def _frame_id(folder: Path, prefix: str, scene_type: str | None) -> str:
     parts = [prefix, *([scene_type] if scene_type else []), Path(folder).resolve().name]
     return to_name("_".join(parts))
 
@@ -172,9 +175,10 @@ def read_sunrgbd_frame(
     intrinsics = read_intrinsics(folder / "intrinsics.txt", width, height)
     extrinsics = sorted(p for p in (folder / "extrinsics").glob("*") if p.suffix.lower() == ".txt")
     rtilt = read_rtilt(extrinsics[-1]) if extrinsics else None
+    scene_type = _scene_type(folder)
     metadata = {
         "dataset": "sunrgbd",
-        "scene_type": _scene_type(folder),
+        "scene_type": scene_type,
         "source": str(folder),
         "rtilt": None if rtilt is None else rtilt.tolist(),
     }
@@ -182,7 +186,12 @@ def read_sunrgbd_frame(
         metadata["note"] = "no extrinsics: gravity is estimated from the planes"
     gravity = None if rtilt is None else gravity_from_rtilt(rtilt)
     return Scene(
-        scene_id or frame_scene_id(folder, prefix), rgb, depth, intrinsics, gravity=gravity, metadata=metadata
+        scene_id or _frame_id(folder, prefix, scene_type),
+        rgb,
+        depth,
+        intrinsics,
+        gravity=gravity,
+        metadata=metadata,
     )
 
 
