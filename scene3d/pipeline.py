@@ -41,7 +41,7 @@ from scene3d.placement import (
     place_asset,
     placement_space,
 )
-from scene3d.render import Lighting, RenderedObject, Renderer, render_object
+from scene3d.render import Lighting, RenderedObject, Renderer, render_objects
 from scene3d.scene import Scene
 from scene3d.sensor import DepthSensor, measure_depth_sensor, simulate_readings
 from scene3d.timing import stage
@@ -159,26 +159,46 @@ def _accepted_objects(
     """Objects placed and rendered one at a time, each kept only if the visibility and
     overlap rules still hold for all; and why fewer than ``count`` were kept, if so.
     Each object is drawn from ``assets``, or is the next of ``order`` if given; candidate
-    positions refused for range or size are counted in ``refusals``."""
+    positions refused for range or size are counted in ``refusals``.
+
+    The outcome is that of trying candidates strictly one after another, but the candidates
+    still missing are placed together (each as if those before it were kept) and rendered in
+    one batch; at the first one rejected, the ones placed after it are dropped and the random
+    generator is put back to where that rejection left it.
+    """
     space = prepared.space
     if count > 0 and (not space.surfaces or not assets):
         return [], "no support surface" if not space.surfaces else "no objects to place"
     accepted: list[RenderedObject] = []
     rejected: Counter[str] = Counter()
     while len(accepted) < count:
-        placed = tuple(o.placement for o in accepted)
-        asset = assets[int(rng.integers(len(assets)))] if order is None else order[len(accepted)]
-        with stage("placement"):
-            placement = place_asset(space, asset, rng, params.placement, placed, refusals)
-        if placement is None:
-            reason = f"no free spot for {asset.name}"
-        else:
-            with stage("render"):
-                candidate = render_object(scene.intrinsics, placement, renderer, lighting)
+        placements, states, tallies, unplaced = [], [], [], None
+        while len(accepted) + len(placements) < count:
+            placed = (*(o.placement for o in accepted), *placements)
+            asset = assets[int(rng.integers(len(assets)))] if order is None else order[len(placed)]
+            tallies.append(Counter())
+            with stage("placement"):
+                placement = place_asset(space, asset, rng, params.placement, placed, tallies[-1])
+            if placement is None:
+                unplaced = f"no free spot for {asset.name}"
+                break
+            placements.append(placement)
+            states.append(rng.bit_generator.state)
+        with stage("render"):
+            candidates = render_objects(scene.intrinsics, placements, renderer, lighting)
+        reason = None
+        for tried, (candidate, state) in enumerate(zip(candidates, states, strict=True), start=1):
             with stage("compose"):
                 reason = _rejection([*accepted, candidate], prepared.occlusion, params)
-        if reason is None:
+            if reason is not None:
+                rng.bit_generator.state = state
+                del tallies[tried:]
+                break
             accepted.append(candidate)
+        for tally in tallies:
+            refusals.update(tally)
+        reason = reason or unplaced
+        if reason is None:
             continue
         rejected[reason] += 1
         if rejected.total() >= params.rejection_budget:

@@ -8,7 +8,6 @@ metres.
 
 from __future__ import annotations
 
-import math
 import os
 from dataclasses import dataclass
 from typing import Protocol
@@ -35,23 +34,16 @@ at pixel centres (measured: 0.01 mm median on a 50-degree slanted plane, against
 """
 
 
-MIN_RENDER_CANVAS_PX = 128
-"""Render canvases are squares of this size times a power of two, so the few sizes in use
-keep their GL framebuffers (a new size costs more than the render)."""
-
-
 def canvas_window(intrinsics: Intrinsics, vertices_m: np.ndarray) -> tuple[int, int, int, int]:
-    """(x0, y0, width, height) in image pixels of a square canvas that holds the projection of
-    camera-frame vertices (N, 3) with a 2-pixel margin (see MIN_RENDER_CANVAS_PX). The
-    projection is taken within the image's size beyond each border (an object reaching behind
-    the camera is cut there)."""
+    """(x0, y0, width, height) in image pixels of the smallest canvas that holds the projection
+    of camera-frame vertices (N, 3) with a 2-pixel margin. The projection is taken within the
+    image's size beyond each border (an object reaching behind the camera is cut there)."""
     uv = intrinsics.project(vertices_m[vertices_m[:, 2] > 1e-3])
     size = np.array([intrinsics.width, intrinsics.height])
     low = np.clip(np.floor(uv.min(axis=0)) - 2, -size, 2 * size - 1).astype(int)
     high = np.clip(np.ceil(uv.max(axis=0)) + 2, low, 2 * size - 1).astype(int)
-    extent = int((high - low + 1).max())
-    side = MIN_RENDER_CANVAS_PX * 2 ** max(0, math.ceil(math.log2(extent / MIN_RENDER_CANVAS_PX)))
-    return int(low[0]), int(low[1]), side, side
+    width, height = high - low + 1
+    return int(low[0]), int(low[1]), int(width), int(height)
 
 
 @dataclass(frozen=True, eq=False)
@@ -85,12 +77,21 @@ class Lighting:
     ambient: float = 0.35
 
 
+RenderJob = tuple[Intrinsics, ObjectAsset, np.ndarray]
+"""What to render: the canvas's camera, the object, and its 4x4 camera-from-object pose
+(metres, OpenCV frame)."""
+
+
 class Renderer(Protocol):
-    """Renders one object at a pose, seen by a pinhole camera."""
+    """Renders objects, each alone, seen by pinhole cameras."""
 
     def render(
         self, intrinsics: Intrinsics, asset: ObjectAsset, pose: np.ndarray, lighting: Lighting
     ) -> ObjectRender: ...
+
+    def render_batch(self, jobs: list[RenderJob], lighting: Lighting) -> list[ObjectRender]:
+        """Each job rendered alone, as ``render`` would; a backend may share work between them."""
+        ...
 
 
 def _look_along(direction: np.ndarray) -> np.ndarray:
@@ -104,14 +105,33 @@ def _look_along(direction: np.ndarray) -> np.ndarray:
     return pose
 
 
-class PyrenderRenderer:
-    """Offscreen OpenGL rendering through pyrender (EGL by default, software llvmpipe here).
+MAX_PASS_WIDTH_PX = 4096
+"""Canvases rendered in one pass sit side by side in a framebuffer at most this wide."""
 
-    One instance per process: the GL context, one pyrender scene and every mesh
-    uploaded so far are kept; a render moves the camera, the lights and the asked-for
-    mesh and hides the others. Colour is 4x multisampled (anti-aliased alpha); depth
-    and the silhouette come from one sample per pixel, aligned to the pixel centre
-    (see ``PYRENDER_PRINCIPAL_SHIFT_PX``).
+
+def pass_groups(widths_px: list[int], max_width_px: int = MAX_PASS_WIDTH_PX) -> list[list[int]]:
+    """Indices of canvases split, in order, into runs whose widths add up to at most
+    ``max_width_px`` (a canvas wider than that alone)."""
+    groups: list[list[int]] = []
+    used = max_width_px
+    for index, width in enumerate(widths_px):
+        if used + width > max_width_px:
+            groups.append([])
+            used = 0
+        groups[-1].append(index)
+        used += width
+    return groups
+
+
+class PyrenderRenderer:
+    """Offscreen OpenGL rendering with pyrender's shaders (EGL by default, software llvmpipe here).
+
+    One instance per process: the GL context, one pyrender scene and every mesh uploaded so
+    far are kept. A batch of objects is drawn in one pass: each on its own canvas, the canvases
+    side by side in one framebuffer (each canvas its own viewport and projection, so a canvas
+    holds exactly what rendering it alone would), then resolved and read back once. Colour is
+    4x multisampled (anti-aliased alpha); depth and the silhouette come from one sample per
+    pixel, aligned to the pixel centre (see ``PYRENDER_PRINCIPAL_SHIFT_PX``).
     """
 
     def __init__(self) -> None:
@@ -128,55 +148,123 @@ class PyrenderRenderer:
         self._key_light = self._scene.add(pyrender.DirectionalLight())
         self._head_light = self._scene.add(pyrender.DirectionalLight(), pose=np.eye(4))
         self._nodes: dict[int, tuple[ObjectAsset, pyrender.Node]] = {}
+        self._context_stale = True
+        """Whether meshes were added or removed since the GL context last took the scene's."""
 
     def _node(self, asset: ObjectAsset):
-        """The scene node of ``asset``'s mesh, added (hidden) on first use."""
+        """The scene node of ``asset``'s mesh, added on first use."""
         entry = self._nodes.get(id(asset))
         if entry is None or entry[0] is not asset:
             if entry is not None:
                 self._scene.remove_node(entry[1])
-            mesh = self._pyrender.Mesh.from_trimesh(asset.mesh, smooth=True)
-            mesh.is_visible = False
-            entry = (asset, self._scene.add(mesh))
+            entry = (asset, self._scene.add(self._pyrender.Mesh.from_trimesh(asset.mesh, smooth=True)))
             self._nodes[id(asset)] = entry
+            self._context_stale = True
         return entry[1]
 
-    def _canvas(self, width: int, height: int):
+    def _gl_renderer(self, width: int, height: int):
+        """pyrender's GL renderer with its context current and a framebuffer of at least this
+        size (grown to powers of two, never shrunk, so a new size is rarely needed)."""
         if self._viewer is None:
-            self._viewer = self._pyrender.OffscreenRenderer(width, height)
-        else:
-            self._viewer.viewport_width, self._viewer.viewport_height = width, height
-        return self._viewer
+            self._viewer = self._pyrender.OffscreenRenderer(1, 1)
+        self._viewer._platform.make_current()
+        renderer = self._viewer._renderer
+        renderer.viewport_width = max(renderer.viewport_width, 1 << (width - 1).bit_length())
+        renderer.viewport_height = max(renderer.viewport_height, 1 << (height - 1).bit_length())
+        return renderer
 
     def render(
         self, intrinsics: Intrinsics, asset: ObjectAsset, pose: np.ndarray, lighting: Lighting
     ) -> ObjectRender:
         """Render ``asset`` at camera-from-object ``pose`` (4x4, metres, OpenCV frame)."""
-        k = intrinsics
-        shift_u, shift_v = PYRENDER_PRINCIPAL_SHIFT_PX
-        camera = self._camera
-        camera.fx, camera.fy, camera.cx, camera.cy = k.fx, k.fy, k.cx + shift_u, k.cy + shift_v
+        return self.render_batch([(intrinsics, asset, pose)], lighting)[0]
+
+    def render_batch(self, jobs: list[RenderJob], lighting: Lighting) -> list[ObjectRender]:
+        """Each job rendered alone on its own canvas, in as few passes as MAX_PASS_WIDTH_PX allows."""
         self._scene.ambient_light = np.full(3, lighting.ambient)
         self._key_light.light.intensity = lighting.key_intensity
         self._scene.set_pose(self._key_light, _look_along(np.array(lighting.key_direction)))
         self._head_light.light.intensity = lighting.head_intensity
-        node = self._node(asset)
-        self._scene.set_pose(node, np.asarray(pose, dtype=np.float64))
-        node.mesh.is_visible = True
-        try:
-            color, depth = self._canvas(k.width, k.height).render(
-                self._scene, flags=self._pyrender.RenderFlags.RGBA
+        renders: list[ObjectRender] = []
+        for group in pass_groups([k.width for k, _, _ in jobs]):
+            renders += self._render_pass([jobs[i] for i in group])
+        return renders
+
+    def _render_pass(self, jobs: list[RenderJob]) -> list[ObjectRender]:
+        """The jobs' canvases left to right along the bottom of the framebuffer, drawn, resolved
+        and read back once (only the region they cover is cleared and read)."""
+        from OpenGL import GL
+        from pyrender.constants import ProgramFlags, RenderFlags
+
+        lefts = np.cumsum([0] + [k.width for k, _, _ in jobs])
+        width, height = int(lefts[-1]), max(k.height for k, _, _ in jobs)
+        nodes = [self._node(asset) for _, asset, _ in jobs]
+        renderer = self._gl_renderer(width, height)
+        flags = RenderFlags.RGBA | RenderFlags.OFFSCREEN
+        if self._context_stale:
+            renderer._update_context(self._scene, flags)
+            self._context_stale = False
+        renderer._configure_main_framebuffer()
+        GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, renderer._main_fb_ms)
+        GL.glEnable(GL.GL_DEPTH_TEST)
+        GL.glDepthMask(GL.GL_TRUE)
+        GL.glDepthFunc(GL.GL_LESS)
+        GL.glDepthRange(0.0, 1.0)
+        GL.glClearColor(*self._scene.bg_color)
+        GL.glEnable(GL.GL_SCISSOR_TEST)
+        GL.glScissor(0, 0, width, height)
+        GL.glClear(GL.GL_COLOR_BUFFER_BIT | GL.GL_DEPTH_BUFFER_BIT)
+        GL.glDisable(GL.GL_SCISSOR_TEST)
+        GL.glEnable(GL.GL_MULTISAMPLE)
+        view = np.linalg.inv(OPENCV_TO_OPENGL)
+        shift_u, shift_v = PYRENDER_PRINCIPAL_SHIFT_PX
+        camera = self._camera
+        program = None
+        for (k, _, pose), node, left in zip(jobs, nodes, lefts, strict=False):
+            camera.fx, camera.fy, camera.cx, camera.cy = k.fx, k.fy, k.cx + shift_u, k.cy + shift_v
+            projection = camera.get_projection_matrix(k.width, k.height)
+            GL.glViewport(int(left), 0, k.width, k.height)
+            for primitive in node.mesh.primitives:
+                program = renderer._get_primitive_program(primitive, flags, ProgramFlags.USE_MATERIAL)
+                program._bind()
+                program.set_uniform("V", view)
+                program.set_uniform("P", projection)
+                program.set_uniform("cam_pos", np.zeros(3))
+                renderer._bind_lighting(self._scene, program, node, flags)
+                renderer._bind_and_draw_primitive(primitive, np.asarray(pose, np.float64), program, flags)
+                renderer._reset_active_textures()
+        if program is not None:
+            program._unbind()
+        colour, depth = self._read_back(renderer, width, height)
+        return [
+            _object_render(
+                colour[-k.height :, left : left + k.width], depth[-k.height :, left : left + k.width]
             )
-        finally:
-            node.mesh.is_visible = False
-        alpha = color[..., 3].astype(np.float32) / 255.0
-        rgb = np.divide(
-            color[..., :3].astype(np.float32) / 255.0,
-            alpha[..., None],
-            out=np.zeros((k.height, k.width, 3), dtype=np.float32),
-            where=alpha[..., None] > 0,
+            for (k, _, _), left in zip(jobs, lefts, strict=False)
+        ]
+
+    def _read_back(self, renderer, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
+        """The framebuffer's bottom-left ``width`` x ``height`` pixels, resolved, top row first:
+        premultiplied RGBA uint8 (height, width, 4) and z-depth float32 (height, width) in
+        metres, 0 where nothing was drawn."""
+        from OpenGL import GL
+
+        GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, renderer._main_fb_ms)
+        GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, renderer._main_fb)
+        GL.glBlitFramebuffer(0, 0, width, height, 0, 0, width, height, GL.GL_COLOR_BUFFER_BIT, GL.GL_NEAREST)
+        GL.glBlitFramebuffer(0, 0, width, height, 0, 0, width, height, GL.GL_DEPTH_BUFFER_BIT, GL.GL_NEAREST)
+        GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, renderer._main_fb)
+        window = np.frombuffer(
+            GL.glReadPixels(0, 0, width, height, GL.GL_DEPTH_COMPONENT, GL.GL_FLOAT), np.float32
         )
-        return ObjectRender(np.clip(rgb, 0.0, 1.0), alpha, depth.astype(np.float32))
+        window = window.reshape(height, width)[::-1]
+        colour = np.frombuffer(
+            GL.glReadPixels(0, 0, width, height, GL.GL_RGBA, GL.GL_UNSIGNED_BYTE), np.uint8
+        )
+        near, far = self._camera.znear, self._camera.zfar
+        ndc = 2.0 * window - 1.0
+        depth = np.where(window < 1.0, (2.0 * near * far) / (far + near - ndc * (far - near)), 0.0)
+        return colour.reshape(height, width, 4)[::-1], depth.astype(np.float32)
 
     def close(self) -> None:
         """Release this renderer's GL resources and context.
@@ -202,6 +290,20 @@ class PyrenderRenderer:
         for _, node in self._nodes.values():
             self._scene.remove_node(node)
         self._nodes.clear()
+        self._context_stale = True
+
+
+def _object_render(color: np.ndarray, depth_m: np.ndarray) -> ObjectRender:
+    """An ObjectRender of a canvas read back: RGBA uint8 (h, w, 4) premultiplied by its
+    coverage, and z-depth (h, w) in metres."""
+    alpha = color[..., 3].astype(np.float32) / 255.0
+    rgb = np.divide(
+        color[..., :3].astype(np.float32) / 255.0,
+        alpha[..., None],
+        out=np.zeros((*alpha.shape, 3), dtype=np.float32),
+        where=alpha[..., None] > 0,
+    )
+    return ObjectRender(np.clip(rgb, 0.0, 1.0), alpha, depth_m.astype(np.float32))
 
 
 @dataclass(frozen=True, eq=False)
@@ -226,13 +328,32 @@ def render_window(intrinsics: Intrinsics, placement: Placement) -> tuple[int, in
     return canvas_window(intrinsics, placement.vertices_m)
 
 
+def render_objects(
+    intrinsics: Intrinsics, placements: list[Placement], renderer: Renderer, lighting: Lighting
+) -> list[RenderedObject]:
+    """Each placement rendered alone on a canvas around its projection (see render_window),
+    all in one batch."""
+    windows = [render_window(intrinsics, p) for p in placements]
+    renders = renderer.render_batch(
+        [(intrinsics.window(*w), p.asset, p.pose) for w, p in zip(windows, placements, strict=True)], lighting
+    )
+    return [
+        _rendered_object(intrinsics, p, w, r) for p, w, r in zip(placements, windows, renders, strict=True)
+    ]
+
+
 def render_object(
     intrinsics: Intrinsics, placement: Placement, renderer: Renderer, lighting: Lighting
 ) -> RenderedObject:
     """A placement rendered alone on a canvas around its projection (see render_window)."""
-    x0, y0, width, height = render_window(intrinsics, placement)
-    window = intrinsics.window(x0, y0, width, height)
-    render = renderer.render(window, placement.asset, placement.pose, lighting)
+    return render_objects(intrinsics, [placement], renderer, lighting)[0]
+
+
+def _rendered_object(
+    intrinsics: Intrinsics, placement: Placement, window: tuple[int, int, int, int], render: ObjectRender
+) -> RenderedObject:
+    """The RenderedObject of a placement's render on the canvas ``window`` (x0, y0, width, height)."""
+    x0, y0, width, height = window
     left, top = min(max(x0, 0), intrinsics.width), min(max(y0, 0), intrinsics.height)
     right = max(left, min(x0 + width, intrinsics.width))
     bottom = max(top, min(y0 + height, intrinsics.height))

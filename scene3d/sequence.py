@@ -64,7 +64,7 @@ from scene3d.geometry import (
 from scene3d.objects import ObjectAsset
 from scene3d.pipeline import CompositeParams, ScenePreparation, compose_objects, visible_instance_map
 from scene3d.placement import Placement, choose_rest, cylinders_meet, disc_points, upright_pose
-from scene3d.render import Lighting, RenderedObject, Renderer, render_object
+from scene3d.render import Lighting, RenderedObject, Renderer, render_objects
 from scene3d.scene import Scene
 from scene3d.sensor import DepthSensor, measure_depth_sensor, reading_tolerance_m
 
@@ -499,7 +499,7 @@ class SequenceLook:
 def _rendered(
     scene: Scene, placements: list[Placement], renderer: Renderer, lighting: Lighting
 ) -> list[RenderedObject]:
-    return [render_object(scene.intrinsics, p, renderer, lighting) for p in placements]
+    return render_objects(scene.intrinsics, list(placements), renderer, lighting)
 
 
 def sequence_look(

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections import Counter
+
 import numpy as np
 import pytest
 import shapely
@@ -13,8 +15,9 @@ from scene3d.compose import OcclusionParams
 from scene3d.geometry import analyse_scene
 from scene3d.io.catalog import load_scene
 from scene3d.library import bottle, cereal_box, mug, soda_can
-from scene3d.pipeline import CompositeParams, make_composite
-from scene3d.placement import placement_space
+from scene3d.pipeline import CompositeParams, _rejection, make_composite, prepare_scene
+from scene3d.placement import place_asset, placement_space
+from scene3d.render import Lighting, render_object
 from scene3d.scene import Scene
 
 from scenes import room_frame
@@ -143,3 +146,41 @@ def test_a_high_visibility_floor_and_an_exhausted_budget(renderer) -> None:
         f"placed {len(crowded.placements)} of 40: 5 candidates rejected"
     )
     assert "overlapping another object by more than 0%" in crowded.shortfall_reason
+
+
+def one_at_a_time(scene, geometry, count: int, seed: int, renderer, params: CompositeParams):
+    """The placements of trying candidates strictly one after another (the definition the
+    batched loop in make_composite must reproduce), the positions refused on the way, and how
+    many candidates were rejected."""
+    prepared = prepare_scene(scene, geometry, params)
+    rng = np.random.default_rng(seed)
+    lighting = Lighting(key_direction=tuple(geometry.gravity.down), key_intensity=params.lighting_intensity)
+    accepted, rejected, refusals = [], 0, Counter()
+    while len(accepted) < count and rejected < params.rejection_budget:
+        asset = ASSETS[int(rng.integers(len(ASSETS)))]
+        placed = tuple(o.placement for o in accepted)
+        placement = place_asset(prepared.space, asset, rng, params.placement, placed, refusals)
+        candidate = (
+            None if placement is None else render_object(scene.intrinsics, placement, renderer, lighting)
+        )
+        if candidate is not None and _rejection([*accepted, candidate], prepared.occlusion, params) is None:
+            accepted.append(candidate)
+        else:
+            rejected += 1
+    return [o.placement for o in accepted], dict(sorted(refusals.items())), rejected
+
+
+@pytest.mark.parametrize("seed", [3, 11])
+def test_batched_candidates_give_what_trying_them_one_by_one_gives(renderer, seed: int) -> None:
+    """Strict rules (95% visible, no overlap at all) reject many candidates, so the batched loop
+    has to drop speculative placements and rewind the random generator many times."""
+    scene, geometry = scene_and_geometry("demo_kitchen_0001")
+    params = CompositeParams(min_visib_fract=0.95, max_overlap=0.0)
+    expected, refusals, rejected = one_at_a_time(scene, geometry, 10, seed, renderer, params)
+    assert rejected >= 3
+    rng = np.random.default_rng(seed)
+    composite = make_composite(scene, geometry, ASSETS, 10, rng, renderer, params=params)
+    assert [p.asset.name for p in composite.placements] == [p.asset.name for p in expected]
+    for got, want in zip(composite.placements, expected, strict=True):
+        assert np.array_equal(got.pose, want.pose)
+    assert composite.placement_refusals == refusals

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 import trimesh
 
-from scene3d.library import soda_can
+from scene3d.library import bowl, cereal_box, soda_can
 from scene3d.objects import ObjectAsset
-from scene3d.render import Lighting, PyrenderRenderer
+from scene3d.render import MAX_PASS_WIDTH_PX, Lighting, PyrenderRenderer, pass_groups
 from scene3d.synth.raycast import raycast
 
 from tests_support import NYU, upright_at
@@ -68,3 +68,37 @@ def test_renderers_can_be_closed_in_any_order(renderer) -> None:
     np.testing.assert_array_equal(first.mask, again.mask)
     third = PyrenderRenderer()
     third.close()
+
+
+def test_pass_groups_keep_order_and_width() -> None:
+    assert pass_groups([]) == []
+    assert pass_groups([100, 200, 300], 300) == [[0, 1], [2]]
+    assert pass_groups([500, 10, 10], 300) == [[0], [1, 2]]  # a canvas over the width goes alone
+    widths = [37, 250, 120, 300, 1, 299]
+    groups = pass_groups(widths, 300)
+    assert [i for g in groups for i in g] == list(range(len(widths)))
+    assert all(sum(widths[i] for i in g) <= 300 or len(g) == 1 for g in groups)
+
+
+def test_a_batch_renders_each_object_as_rendering_it_alone(renderer) -> None:
+    """Canvases of different sizes side by side in one pass (the same asset twice, and enough
+    width for a second pass) hold what each canvas rendered alone holds: the same silhouette,
+    depth within the depth buffer's precision, colour within one level of 255."""
+    can, box = soda_can(), cereal_box(1)
+    wide = MAX_PASS_WIDTH_PX // 2 + 8
+    jobs = [
+        (NYU.window(250, 150, 140, 200), can, upright_at((0.0, 0.1, 0.8))),
+        (NYU.window(300, 200, 60, 200), bowl(0), upright_at((0.02, 0.1, 1.4))),
+        (NYU.window(230, 130, 140, 200), can, upright_at((0.01, 0.12, 0.9))),
+        (NYU.window(-wide // 2, 0, wide, 480), box, upright_at((0.1, 0.15, 1.1))),
+        (NYU.window(-wide // 2, 0, wide, 480), box, upright_at((-0.1, 0.15, 1.3))),
+    ]
+    batch = renderer.render_batch(jobs, Lighting())
+    for (k, asset, pose), together in zip(jobs, batch, strict=True):
+        alone = renderer.render_batch([(k, asset, pose)], Lighting())[0]
+        assert together.depth_m.shape == (k.height, k.width)
+        assert together.mask.any()
+        assert np.array_equal(together.mask, alone.mask)
+        assert np.abs(together.depth_m - alone.depth_m).max() < 1e-4
+        differs = np.abs(together.rgb - alone.rgb).max(axis=2) > 1.5 / 255
+        assert differs.mean() < 1e-3

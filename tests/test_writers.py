@@ -185,3 +185,39 @@ def test_streamed_coco_json_is_the_indented_json_of_its_content(
     assert [a["id"] for a in content["annotations"]] == list(range(1, sum(per_image) + 1))
     assert [c["name"] for c in content["categories"]] == categories
     assert content["images"] == images
+
+
+@pytest.mark.parametrize("fast", [True, False], ids=["fpng", "opencv"])
+@given(
+    st.sampled_from([(np.uint8, 3), (np.uint8, 4), (np.uint8, 0), (np.uint16, 0), (np.uint16, 3)]),
+    st.integers(1, 40),
+    st.integers(1, 40),
+    st.integers(0, 2**32 - 1),
+)
+def test_png_encoding_is_lossless_with_either_encoder(
+    fast: bool, kind, height: int, width: int, seed: int
+) -> None:
+    """encode_png's bytes decode to the very pixels given (RGB/RGBA channel order kept), whether
+    fpng or OpenCV writes them; with fpng, 8-bit colour really is fpng's."""
+    import cv2
+
+    from scene3d.io import images
+
+    dtype, channels = kind
+    shape = (height, width, channels) if channels else (height, width)
+    pixels = (
+        np.random.default_rng(seed).integers(0, np.iinfo(dtype).max, size=shape, endpoint=True).astype(dtype)
+    )
+    encoder = images.fpng
+    try:
+        images.fpng = encoder if fast else None
+        data = images.encode_png(pixels[:, ::-1])  # a strided view, as callers may pass
+    finally:
+        images.fpng = encoder
+    decoded = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    if channels:
+        decoded = cv2.cvtColor(decoded, cv2.COLOR_BGR2RGB if channels == 3 else cv2.COLOR_BGRA2RGBA)
+    assert decoded.dtype == dtype
+    assert np.array_equal(decoded, pixels[:, ::-1])
+    if fast and dtype == np.uint8 and channels:
+        assert data == encoder.from_ndarray(np.ascontiguousarray(pixels[:, ::-1]))

@@ -390,7 +390,7 @@ def save_object(asset: ObjectAsset, folder: Path, source: dict) -> None:
 
 
 def _sprite_png(asset: ObjectAsset) -> bytes:
-    return encode_png(cv2.cvtColor(asset.sprite_rgba, cv2.COLOR_RGBA2BGRA))
+    return encode_png(asset.sprite_rgba)
 
 
 def _read_sprite(file: Path) -> np.ndarray:
