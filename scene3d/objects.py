@@ -23,6 +23,7 @@ from PIL import Image
 from shapely.geometry import Polygon
 
 from scene3d.errors import InputError
+from scene3d.io.cache import cache_key, cached_arrays
 
 MAX_TEXTURE_PX = 1024
 """Textures are stored at most this large: plenty for objects seen in 640x480 frames."""
@@ -139,8 +140,31 @@ def _stable_poses(mesh: trimesh.Trimesh) -> tuple[tuple[np.ndarray, np.ndarray] 
     for centre in (mesh.center_mass, hull.center_mass):
         inside = np.einsum("ij,ij->i", centre - hull.triangles_center, hull.face_normals) < 0
         if np.all(np.isfinite(centre)) and np.all(inside):
-            return trimesh.poses.compute_stable_poses(mesh, center_mass=centre), None
+            return _searched_stable_poses(mesh, centre), None
     return None, "it has no inside to rest on (a degenerate hull), so it lies only upright"
+
+
+def _searched_stable_poses(mesh: trimesh.Trimesh, centre: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """trimesh's stable poses of ``mesh`` about ``centre``: transforms (K, 4, 4) and their
+    probabilities (K,). The search is seconds for a large mesh, so its result is kept in the
+    cache on disk (scene3d.io.cache), keyed by the mesh, the centre and trimesh's version."""
+    key = cache_key(
+        "stable_poses",
+        trimesh.__version__,
+        np.ascontiguousarray(mesh.vertices, np.float64).tobytes(),
+        np.ascontiguousarray(mesh.faces, np.int64).tobytes(),
+        np.asarray(centre, np.float64).tobytes(),
+    )
+
+    def search() -> dict[str, np.ndarray]:
+        transforms, probabilities = trimesh.poses.compute_stable_poses(mesh, center_mass=centre)
+        return {
+            "transforms": np.asarray(transforms, np.float64),
+            "probabilities": np.asarray(probabilities, np.float64),
+        }
+
+    found = cached_arrays("stable_poses", key, ("transforms", "probabilities"), search)
+    return found["transforms"], found["probabilities"]
 
 
 @dataclass(frozen=True, eq=False)

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import os
+import shutil
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +18,24 @@ from scene3d.scene import Scene
 REALDATA = Path(
     os.environ.get("SCENE3D_REALDATA", Path(__file__).resolve().parents[2] / "shared" / "realdata")
 )
+
+
+_TEST_CACHE: list[str] = []
+
+
+def pytest_configure(config) -> None:
+    """Tests keep their cache (scene3d.io.cache) out of the user's home: one folder per run,
+    removed at its end."""
+    if "SCENE3D_CACHE" not in os.environ:
+        _TEST_CACHE.append(tempfile.mkdtemp(prefix="scene3d-test-cache-"))
+        os.environ["SCENE3D_CACHE"] = _TEST_CACHE[0]
+
+
+def pytest_unconfigure(config) -> None:
+    for folder in _TEST_CACHE:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
 TABLETOP_INTRINSICS = Intrinsics(598.7568, 598.7568, 326.3443, 250.2448, 640, 480)
 
 

@@ -1,0 +1,70 @@
+"""A cache on disk for results that are slow to compute and fixed by their inputs (the stable
+poses of a mesh): arrays in ``.npz`` files (no pickles) named by a SHA-256 of the inputs.
+
+The folder is ``$SCENE3D_CACHE``, else ``$XDG_CACHE_HOME/scene3d``, else ``~/.cache/scene3d``;
+``SCENE3D_CACHE=off`` turns the cache off. The cache only ever saves time: an entry that cannot
+be read (damaged, truncated, of another layout) is computed again and replaced, and a folder
+that cannot be written is left alone (the result is still returned). Entries are written
+atomically, so processes sharing the folder never read half an entry.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import io
+import os
+import zipfile
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from scene3d.errors import JobError
+from scene3d.io.files import write_bytes_atomic
+
+CACHE_VERSION = 1
+"""Part of every key: raise it when a cached computation changes."""
+
+
+def cache_dir() -> Path | None:
+    """The cache folder (see the module docstring), or None when the cache is off."""
+    override = os.environ.get("SCENE3D_CACHE")
+    if override == "off":
+        return None
+    if override:
+        return Path(override)
+    return Path(os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")) / "scene3d"
+
+
+def cache_key(*parts: bytes | str) -> str:
+    """64 hex digits naming the inputs ``parts`` (and CACHE_VERSION)."""
+    digest = hashlib.sha256(f"scene3d-cache-{CACHE_VERSION}".encode())
+    for part in parts:
+        data = part.encode() if isinstance(part, str) else part
+        digest.update(len(data).to_bytes(8, "little"))
+        digest.update(data)
+    return digest.hexdigest()
+
+
+def cached_arrays(
+    namespace: str, key: str, names: tuple[str, ...], compute: Callable[[], dict[str, np.ndarray]]
+) -> dict[str, np.ndarray]:
+    """The arrays ``names`` that ``compute()`` returns for ``key``, read from the cache when an
+    entry holds exactly those names, else computed and stored there."""
+    folder = cache_dir()
+    path = None if folder is None else folder / namespace / f"{key}.npz"
+    if path is not None and path.is_file():
+        try:
+            with np.load(path, allow_pickle=False) as entry:
+                if set(entry.files) == set(names):
+                    return {name: entry[name] for name in names}
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile):
+            pass  # damaged: computed again and replaced below
+    arrays = compute()
+    if path is not None:
+        buffer = io.BytesIO()
+        np.savez(buffer, **{name: np.asarray(arrays[name]) for name in names})
+        with contextlib.suppress(JobError):  # an unwritable cache costs time, never the result
+            write_bytes_atomic(path, buffer.getvalue())
+    return arrays

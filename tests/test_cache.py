@@ -1,0 +1,81 @@
+"""The cache on disk only ever saves time: a hit gives the very arrays computing gives, and a
+damaged entry or an unwritable folder costs a recomputation, never a wrong or missing result."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from scene3d.io.cache import cache_key, cached_arrays
+from scene3d.library import mug
+from scene3d.objects import ObjectAsset
+
+
+def _poses(asset: ObjectAsset) -> list[tuple[np.ndarray, float]]:
+    return [(p.transform, p.probability) for p in asset.resting_poses]
+
+
+@pytest.fixture
+def cache(tmp_path: Path, monkeypatch) -> Path:
+    folder = tmp_path / "cache"
+    monkeypatch.setenv("SCENE3D_CACHE", str(folder))
+    return folder
+
+
+def test_stable_poses_come_from_the_cache_unchanged(cache: Path, monkeypatch) -> None:
+    computed = _poses(mug(0))
+    assert len(computed) > 1
+    entries = list((cache / "stable_poses").glob("*.npz"))
+    assert len(entries) == 1
+
+    def no_search(*args, **kwargs):
+        raise AssertionError("searched again although the cache holds the result")
+
+    monkeypatch.setattr(trimesh.poses, "compute_stable_poses", no_search)
+    for (transform, probability), (again, again_probability) in zip(computed, _poses(mug(1)), strict=True):
+        assert np.array_equal(transform, again)
+        assert probability == again_probability
+
+
+def test_a_damaged_entry_is_computed_again_and_replaced(cache: Path) -> None:
+    key = cache_key("test", b"inputs")
+    calls = []
+
+    def compute() -> dict[str, np.ndarray]:
+        calls.append(1)
+        return {"a": np.arange(5.0), "b": np.eye(2)}
+
+    first = cached_arrays("test", key, ("a", "b"), compute)
+    entry = cache / "test" / f"{key}.npz"
+    entry.write_bytes(entry.read_bytes()[:40])  # truncated
+    second = cached_arrays("test", key, ("a", "b"), compute)
+    assert len(calls) == 2
+    assert np.array_equal(first["a"], second["a"]) and np.array_equal(first["b"], second["b"])
+    third = cached_arrays("test", key, ("a", "b"), compute)
+    assert len(calls) == 2  # the entry was replaced by a whole one
+    assert np.array_equal(third["b"], np.eye(2))
+    # an entry of another layout (other names) is not taken either
+    cached_arrays("test", key, ("a",), lambda: {"a": np.zeros(1)})
+    assert len(calls) == 2
+
+
+def test_an_unwritable_or_disabled_cache_still_gives_the_result(tmp_path: Path, monkeypatch) -> None:
+    blocker = tmp_path / "not-a-folder"
+    blocker.write_text("a file where the cache folder would be")
+    monkeypatch.setenv("SCENE3D_CACHE", str(blocker))
+    result = cached_arrays("test", cache_key("x"), ("a",), lambda: {"a": np.ones(3)})
+    assert np.array_equal(result["a"], np.ones(3))
+    assert blocker.read_text().startswith("a file")
+    monkeypatch.setenv("SCENE3D_CACHE", "off")
+    assert np.array_equal(
+        cached_arrays("test", cache_key("x"), ("a",), lambda: {"a": np.ones(3)})["a"], np.ones(3)
+    )
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["not-a-folder"]
+
+
+def test_keys_tell_apart_what_concatenation_would_not() -> None:
+    assert cache_key(b"ab", b"c") != cache_key(b"a", b"bc")
+    assert cache_key("x") == cache_key(b"x")
