@@ -103,20 +103,32 @@ def distance_to_convex_polygon(points: np.ndarray, polygon: np.ndarray) -> np.nd
 
 
 def shadow_factors(
-    pixel_uv_m: np.ndarray, footprint_uv_m: np.ndarray, falloff_m: float, strength: float
+    pixel_uv_m: np.ndarray,
+    footprint_uv_m: np.ndarray,
+    falloff_m: float,
+    strength: float,
+    by_u: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """One object's contact shadow on a surface's pixels: which of them it darkens (indices
-    into ``pixel_uv_m``) and their light factors in [1 - strength, 1) (float32).
+    into ``pixel_uv_m``, ascending) and their light factors in [1 - strength, 1) (float32).
 
     ``pixel_uv_m`` (N, 2) are the surface pixels' plane coordinates; ``footprint_uv_m``
     (M, 2) is the convex outline of the object seen from above, in the same coordinates.
-    The shadow reaches three fall-off lengths beyond the outline.
+    The shadow reaches three fall-off lengths beyond the outline. ``by_u`` (the pixels' order
+    by u and their u in that order, see PlacementSpace.pixels_by_u) only makes it faster.
     """
     if strength <= 0 or len(pixel_uv_m) == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.float32)
     low = footprint_uv_m.min(axis=0) - 3.0 * falloff_m
     high = footprint_uv_m.max(axis=0) + 3.0 * falloff_m
-    near = np.flatnonzero(np.all((pixel_uv_m >= low) & (pixel_uv_m <= high), axis=1))
+    if by_u is None:
+        candidates = np.arange(len(pixel_uv_m))
+    else:
+        order, sorted_u = by_u
+        strip = slice(np.searchsorted(sorted_u, low[0], "left"), np.searchsorted(sorted_u, high[0], "right"))
+        candidates = np.sort(order[strip])
+    inside = np.all((pixel_uv_m[candidates] >= low) & (pixel_uv_m[candidates] <= high), axis=1)
+    near = candidates[inside]
     distance = distance_to_convex_polygon(pixel_uv_m[near], footprint_uv_m)
     return near, (1.0 - strength * np.exp(-0.5 * (distance / falloff_m) ** 2)).astype(np.float32)
 
@@ -293,6 +305,7 @@ def contact_shadowed(
                 footprint_outline(cv2.convexHull(uv)),
                 params.falloff_m(placement.footprint_radius_m),
                 params.strength,
+                space.pixels_by_u[index],
             )
             light[space.pixel_indices[index][near]] *= factor
     shaded = np.flatnonzero(light < 1.0)

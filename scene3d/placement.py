@@ -25,6 +25,8 @@ from scene3d.sensor import reading_tolerance_m
 
 POSITIONS = ("area", "pixels")
 """How base centres may be drawn (see PlacementParams.positions)."""
+SUPPORT_CELL_M = 0.01
+"""Side of the squares base centres are drawn from by area (see PlacementSpace.supported_cells)."""
 
 
 @dataclass(frozen=True)
@@ -43,9 +45,10 @@ class PlacementParams:
             of its other stable poses, drawn by trimesh's probabilities (sprites stand).
         positions: how base centres are drawn. "pixels": uniformly over the surfaces' visible
             image pixels, as the RSS 2017 paper's SP. "area": uniformly over the metric area
-            of the convex hull of each plane's surfaces, so objects also stand where the
-            surface is hidden behind things standing on it (see PlacementSpace for what
-            counts as support there).
+            where a centre is supported, within the convex hull of each plane's surfaces, so
+            objects also stand where the surface is hidden behind things standing on it (see
+            PlacementSpace for what counts as support; drawn from 1 cm cells, see
+            PlacementSpace.supported_cells).
         hidden_support_gap_m: a footprint point on hidden support must lie this close to a
             plane point known to be hidden behind something standing on the surface.
         max_depth_m: objects stand no farther from the camera (z, metres) than this: the
@@ -150,8 +153,9 @@ def _plane_evidence(
     """Crossings of the pixel rays (N, 3; z = 1) of the readings ``points_m`` (N, 3) with the
     plane, within 0.5 m of ``hull``. "See-through" where the scene is seen more than the noise
     tolerance beyond the plane: no support there. "Hidden" where the pixel sees a point above
-    the plane whose foot lies inside ``hull``: something standing on the surface hides the
-    surface behind it."""
+    the plane whose foot lies inside ``hull``, and crosses the plane inside ``hull`` too:
+    something standing on the surface hides the surface behind it, and the surface is taken
+    to go on there no farther than the hull of what is seen of it."""
     with np.errstate(divide="ignore"):
         crossing_z = -surface.offset_m / (rays @ surface.normal)  # <= 0: never, or behind the camera
     crossing_uv = surface.to_plane_uv(rays * np.where(crossing_z > 0, crossing_z, 0.0)[:, None])
@@ -160,7 +164,8 @@ def _plane_evidence(
     beyond = near & (points_m[:, 2] > crossing_z + tolerance)
     foot = surface.to_plane_uv(points_m)
     standing = (surface.height_m(points_m) > clearance_m) & shapely.contains_xy(hull, foot[:, 0], foot[:, 1])
-    hidden = near & standing & (points_m[:, 2] < crossing_z)
+    behind = shapely.contains_xy(hull, crossing_uv[:, 0], crossing_uv[:, 1])
+    hidden = near & standing & behind & (points_m[:, 2] < crossing_z)
     return _PlaneEvidence(_tree(crossing_uv[beyond]), _tree(crossing_uv[hidden]))
 
 
@@ -204,26 +209,55 @@ class PlacementSpace:
         return np.cumsum([0] + [len(p) for p in self.pixel_indices])
 
     @functools.cached_property
-    def hull_area_cumulative(self) -> np.ndarray:
-        """Cumulative sums (len(surfaces),) of each plane's hull area (m^2), given to the plane's
-        first surface only, for drawing a plane by its area."""
-        areas = [
-            h.area if g[0] == i else 0.0
-            for i, (h, g) in enumerate(zip(self.hull, self.same_plane, strict=True))
-        ]
-        return np.cumsum(areas)
+    def pixels_by_u(self) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
+        """Per surface, its pixels' order by plane coordinate u (indices into pixel_uv_m[i]) and
+        their u in that order: the pixels within a range of u are one slice."""
+        orders = [np.argsort(uv[:, 0], kind="stable") for uv in self.pixel_uv_m]
+        return tuple((order, uv[order, 0]) for order, uv in zip(orders, self.pixel_uv_m, strict=True))
+
+    def supported_cells(self, gap_m: float) -> tuple[np.ndarray, np.ndarray]:
+        """Where a base centre can be supported, for drawing positions by area: the centres
+        (K, 2) of the SUPPORT_CELL_M squares tiling each plane's hull whose centre is supported
+        (see support; ``gap_m`` as there), and the plane's first surface index (K,) for each.
+        Computed once per gap."""
+        if gap_m not in self._cells:
+            centres, owners = [np.zeros((0, 2))], [np.zeros(0, int)]
+            for index, (hull, group) in enumerate(zip(self.hull, self.same_plane, strict=True)):
+                if group[0] != index or hull.is_empty:
+                    continue
+                low, high = np.array(hull.bounds[:2]), np.array(hull.bounds[2:])
+                u, v = (
+                    np.arange(a + SUPPORT_CELL_M / 2, b, SUPPORT_CELL_M)
+                    for a, b in zip(low, high, strict=True)
+                )
+                grid = np.stack(np.meshgrid(u, v), axis=-1).reshape(-1, 2)
+                grid = grid[shapely.contains_xy(hull, grid[:, 0], grid[:, 1])]
+                kept = grid[self._support_of(index, grid, gap_m)[1]]
+                centres.append(kept)
+                owners.append(np.full(len(kept), index))
+            self._cells[gap_m] = (np.concatenate(centres), np.concatenate(owners))
+        return self._cells[gap_m]
+
+    @functools.cached_property
+    def _cells(self) -> dict[float, tuple[np.ndarray, np.ndarray]]:
+        return {}
+
+    def _support_of(self, index: int, points_uv_m: np.ndarray, gap_m: float) -> tuple[np.ndarray, np.ndarray]:
+        """(N,) bool twice: which plane points (N, 2) lie on the visible outline of surface
+        ``index``'s plane, and which are supported there at all (outline or hidden support)."""
+        on_outline = shapely.contains_xy(self.outline[index], points_uv_m[:, 0], points_uv_m[:, 1])
+        supported = on_outline.copy()
+        hidden = self.evidence[index].hidden
+        if hidden is not None and not on_outline.all():
+            distance, _ = hidden.query(points_uv_m[~on_outline], distance_upper_bound=gap_m)
+            supported[~on_outline] = np.isfinite(distance)
+        return on_outline, supported
 
     def support(self, index: int, points_uv_m: np.ndarray, gap_m: float) -> str | None:
         """How plane points (N, 2) are supported on surface ``index``'s plane: "seen" (all on
         the visible outline), "hidden" (some only on hidden support), or None (not all)."""
-        inside = shapely.contains_xy(self.outline[index], points_uv_m[:, 0], points_uv_m[:, 1])
-        if inside.all():
-            return "seen"
-        hidden = self.evidence[index].hidden
-        if hidden is None:
-            return None
-        distance, _ = hidden.query(points_uv_m[~inside], distance_upper_bound=gap_m)
-        return "hidden" if np.isfinite(distance).all() else None
+        on_outline, supported = self._support_of(index, points_uv_m, gap_m)
+        return "seen" if on_outline.all() else "hidden" if supported.all() else None
 
     def seen_through(self, index: int, uv_m: np.ndarray, radius_m: float) -> bool:
         """Whether the camera sees past the plane anywhere within ``radius_m`` of ``uv_m``."""
@@ -277,22 +311,21 @@ def placement_space(
     )
 
 
-def _draw_position(space: PlacementSpace, rng: np.random.Generator, positions: str) -> tuple[int, np.ndarray]:
-    """A surface index and base centre (plane coordinates) drawn as ``positions`` says."""
-    if positions == "pixels":
+def _draw_position(
+    space: PlacementSpace, rng: np.random.Generator, params: PlacementParams
+) -> tuple[int, np.ndarray] | None:
+    """A surface index and base centre (plane coordinates) drawn as ``params.positions`` says,
+    or None when there is nowhere to draw from."""
+    if params.positions == "pixels":
         offsets = space.pixel_offsets
         draw = int(rng.integers(offsets[-1]))
         index = int(np.searchsorted(offsets, draw, side="right") - 1)
         return index, space.pixel_uv_m[index][draw - offsets[index]]
-    cumulative = space.hull_area_cumulative
-    index = int(np.searchsorted(cumulative, rng.random() * cumulative[-1], side="right"))
-    index = min(index, len(cumulative) - 1)
-    hull = space.hull[index]
-    low, high = np.array(hull.bounds[:2]), np.array(hull.bounds[2:])
-    while True:
-        uv = rng.uniform(low, high)
-        if shapely.contains_xy(hull, uv[0], uv[1]):
-            return index, uv
+    centres, owners = space.supported_cells(params.hidden_support_gap_m)
+    if len(centres) == 0:
+        return None
+    cell = int(rng.integers(len(centres)))
+    return int(owners[cell]), centres[cell] + rng.uniform(-SUPPORT_CELL_M / 2, SUPPORT_CELL_M / 2, 2)
 
 
 def _unit_disc_pattern() -> np.ndarray:
@@ -364,7 +397,10 @@ def place_asset(
     rest = choose_rest(asset, rng, params.upright_probability)
     size_m = max(rest.height_m, 2.0 * rest.footprint_radius_m)
     for _ in range(params.attempts_per_object):
-        index, uv = _draw_position(space, rng, params.positions)
+        drawn = _draw_position(space, rng, params)
+        if drawn is None:
+            return None
+        index, uv = drawn
         surface = space.surfaces[index]
         depth = float(surface.from_plane_uv(uv)[2])
         refusal = None

@@ -53,6 +53,10 @@ def test_contact_shadow_is_darkest_under_the_footprint_and_fades_with_distance()
         """The light factor image (H, W): 1 where the shadow does not reach."""
         image = np.ones(shape[0] * shape[1], np.float32)
         near, factor = shadow_factors(uv[surface], footprint, 0.02, strength)
+        # the pixels' order by u (as PlacementSpace keeps it) gives the very same answer
+        order = np.argsort(uv[surface][:, 0], kind="stable")
+        fast = shadow_factors(uv[surface], footprint, 0.02, strength, (order, uv[surface][order, 0]))
+        assert np.array_equal(fast[0], near) and np.array_equal(fast[1], factor)
         image[surface[near]] = factor
         return image.reshape(shape)
 
@@ -156,6 +160,9 @@ def test_a_contact_shadow_crosses_onto_other_pieces_of_the_same_plane() -> None:
         same_plane=((0, 1), (0, 1)),
         pixel_indices=(left, right),
         pixel_uv_m=(uv[left], uv[right]),
+        pixels_by_u=tuple(
+            (np.argsort(p[:, 0], kind="stable"), np.sort(p[:, 0])) for p in (uv[left], uv[right])
+        ),
     )
     angles = np.linspace(0, 2 * np.pi, 32, endpoint=False)
     ring = np.stack([0.27 + 0.03 * np.cos(angles), 0.2 + 0.03 * np.sin(angles), np.zeros(32)], axis=1)

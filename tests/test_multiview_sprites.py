@@ -62,7 +62,7 @@ def test_the_view_nearest_the_cameras_elevation_is_drawn(steep: bool) -> None:
     sprite = multi_view_sprite("box", "box", PHOTOGRAPHS, 0.3)
     rng = np.random.default_rng(0)
     drawn: Counter = Counter()
-    for _ in range(12):
+    for _ in range(40):
         placement = place_asset(space, sprite, rng, PlacementParams(), ())
         assert placement is not None
         assert placement.asset.name == "box" and placement.asset.category == "box"
@@ -73,7 +73,7 @@ def test_the_view_nearest_the_cameras_elevation_is_drawn(steep: bool) -> None:
         assert colour == min(ELEVATIONS, key=lambda c: abs(ELEVATIONS[c] - elevation)), (elevation, colour)
         drawn[colour] += 1
     if steep:
-        assert drawn[BLUE] >= 8  # looking straight down: mostly the top view
+        assert drawn[BLUE] > 0.6 * drawn.total()  # looking straight down: mostly the top view
     else:
         assert drawn[BLUE] == 0  # from the side the top view never shows
 

@@ -58,13 +58,15 @@ def to_world(points_m: np.ndarray) -> np.ndarray:
 
 
 @pytest.mark.slow
-def test_cans_stand_on_the_table_or_the_crate_never_through_it() -> None:
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_cans_stand_on_the_table_or_the_crate_never_through_it(seed: int) -> None:
+    """Never over the table's far edge either, where the crate hides the table behind it."""
     scene = room_with_crate()
     geometry = analyse_scene(scene)
     # the table top and the crate's top (0.12 m^2) are both support surfaces
     assert sorted(round(1.4 - s.camera_height_m, 2) for s in geometry.targets) == [0.75, 0.95]
     can = soda_can()
-    placements, _ = place(scene, [can], 25, 1)
+    placements, _ = place(scene, [can], 25, seed)
     assert len(placements) >= 15
     table, crate = shapely.box(-0.6, 1.0, 0.5, 1.8), shapely.box(-0.3, 1.2, 0.1, 1.5)
     heights = []
