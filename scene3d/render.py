@@ -220,6 +220,7 @@ class PyrenderRenderer:
         shift_u, shift_v = PYRENDER_PRINCIPAL_SHIFT_PX
         camera = self._camera
         program = None
+        lit: set[int] = set()  # programs given this pass's view and lights (uniforms persist)
         for (k, _, pose), node, left in zip(jobs, nodes, lefts, strict=False):
             camera.fx, camera.fy, camera.cx, camera.cy = k.fx, k.fy, k.cx + shift_u, k.cy + shift_v
             projection = camera.get_projection_matrix(k.width, k.height)
@@ -227,10 +228,12 @@ class PyrenderRenderer:
             for primitive in node.mesh.primitives:
                 program = renderer._get_primitive_program(primitive, flags, ProgramFlags.USE_MATERIAL)
                 program._bind()
-                program.set_uniform("V", view)
+                if id(program) not in lit:
+                    program.set_uniform("V", view)
+                    program.set_uniform("cam_pos", np.zeros(3))
+                    renderer._bind_lighting(self._scene, program, node, flags)
+                    lit.add(id(program))
                 program.set_uniform("P", projection)
-                program.set_uniform("cam_pos", np.zeros(3))
-                renderer._bind_lighting(self._scene, program, node, flags)
                 renderer._bind_and_draw_primitive(primitive, np.asarray(pose, np.float64), program, flags)
                 renderer._reset_active_textures()
         if program is not None:

@@ -20,11 +20,14 @@ STAGES = ("planes", "placement", "render", "compose", "encode", "write")
 
 @dataclass
 class StageTimes:
-    """Seconds and calls per stage name, and when (``time.perf_counter``) each call ended."""
+    """Seconds and calls per stage name, and when each call ended: ``ends`` in wall-clock time
+    (``time.perf_counter``), ``cpu_ends`` in this process's CPU time (``time.process_time``, all
+    its threads: the software renderer's too)."""
 
     seconds: Counter[str] = field(default_factory=Counter)
     calls: Counter[str] = field(default_factory=Counter)
     ends: defaultdict[str, list[float]] = field(default_factory=lambda: defaultdict(list))
+    cpu_ends: defaultdict[str, list[float]] = field(default_factory=lambda: defaultdict(list))
 
 
 _ACTIVE: ContextVar[StageTimes | None] = ContextVar("scene3d_stage_times", default=None)
@@ -45,6 +48,7 @@ def stage(name: str) -> Iterator[None]:
         times.seconds[name] += end - start
         times.calls[name] += 1
         times.ends[name].append(end)
+        times.cpu_ends[name].append(time.process_time())
 
 
 @contextlib.contextmanager

@@ -172,14 +172,14 @@ def one_at_a_time(scene, geometry, count: int, seed: int, renderer, params: Comp
 
 @pytest.mark.parametrize("seed", [3, 11])
 def test_batched_candidates_give_what_trying_them_one_by_one_gives(renderer, seed: int) -> None:
-    """Strict rules (95% visible, no overlap at all) reject many candidates, so the batched loop
+    """Strict rules (99% visible, no overlap at all) reject many candidates, so the batched loop
     has to drop speculative placements and rewind the random generator many times."""
     scene, geometry = scene_and_geometry("demo_kitchen_0001")
-    params = CompositeParams(min_visib_fract=0.95, max_overlap=0.0)
-    expected, refusals, rejected = one_at_a_time(scene, geometry, 10, seed, renderer, params)
-    assert rejected >= 3
+    params = CompositeParams(min_visib_fract=0.99, max_overlap=0.0)
+    expected, refusals, rejected = one_at_a_time(scene, geometry, 14, seed, renderer, params)
+    assert rejected >= 9
     rng = np.random.default_rng(seed)
-    composite = make_composite(scene, geometry, ASSETS, 10, rng, renderer, params=params)
+    composite = make_composite(scene, geometry, ASSETS, 14, rng, renderer, params=params)
     assert [p.asset.name for p in composite.placements] == [p.asset.name for p in expected]
     for got, want in zip(composite.placements, expected, strict=True):
         assert np.array_equal(got.pose, want.pose)

@@ -9,8 +9,13 @@ image, default settings: feathered blending, COCO, previews) run in a fresh proc
 memory is its own. Throughput is the steady state: images finished per second between the first
 and the last image (start-up, asset loading and scene analysis excluded; they are reported as
 "start-up"). Per-stage times come from the 1-worker runs (scene3d.timing), where one process does
-everything. Targets (issue 8): 3D >= 0.8x the 2D baseline; >= 15 composites/s per core with
-feathered blending; 2 workers >= 1.8x one; support planes computed once per scene.
+everything; so does the CPU time per image (all the process's threads, the software renderer's
+too), which gives composites per second per core. The ceilings are tight loops, in a fresh
+process, over one composite of the built-in kitchen: rendering its objects again, blending them
+again, encoding its files again, each alone; they say how close each stage of the job comes to
+what this machine allows it. Targets (issue 18): 3D >= 1.0x the 2D baseline in the same run;
+>= 20 composites/s per worker core with default settings; 2 workers >= 1.85x one; start-up to
+the first image under 3 s; support planes computed once per scene.
 """
 
 from __future__ import annotations
@@ -52,13 +57,14 @@ def run_job(method: str, workers: int, images: int) -> dict:
         wall_s = time.perf_counter() - started
     finally:
         shutil.rmtree(out)
-    ends = times.ends["write"]
+    ends, cpu_ends = times.ends["write"], times.cpu_ends["write"]
     own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     children = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
     return {
         "images": len(ends),
         "objects_placed": summary["objects_placed"],
         "rate_per_s": (len(ends) - 1) / (ends[-1] - ends[0]),
+        "cpu_ms_per_image": 1000.0 * (cpu_ends[-1] - cpu_ends[0]) / (len(ends) - 1),
         "startup_s": ends[0] - started,
         "wall_s": wall_s,
         "stage_ms_per_image": {s: 1000.0 * times.seconds[s] / len(ends) for s in STAGES if s != "planes"},
@@ -68,6 +74,46 @@ def run_job(method: str, workers: int, images: int) -> dict:
         },
         "peak_rss_mb": {"driver": own, "worker": own if workers == 1 else children},
     }
+
+
+def run_ceilings(loops: int = 50) -> dict:
+    """Milliseconds per image of each stage alone, repeated ``loops`` times over one composite of
+    the built-in kitchen (called in a fresh child process)."""
+    from scene3d.compose import FeatherBlender
+    from scene3d.geometry import analyse_scene
+    from scene3d.io import catalog
+    from scene3d.pipeline import CompositeParams, make_composite, prepare_scene, visible_instance_map
+    from scene3d.render import Lighting, PyrenderRenderer, render_objects
+    from scene3d.writers.dataset import DatasetSpec, encode_image
+
+    scene = catalog.load_scene(SCENES[0])
+    geometry = analyse_scene(scene)
+    assets = catalog.load_objects(list(ASSETS))
+    params = CompositeParams()
+    prepared = prepare_scene(scene, geometry, params)
+    renderer = PyrenderRenderer()
+    composite = make_composite(
+        scene, geometry, assets, 4, np.random.default_rng(0), renderer, None, params, prepared
+    )
+    lighting = Lighting(key_direction=tuple(geometry.gravity.down))
+    placements = list(composite.placements)
+    objects = render_objects(scene.intrinsics, placements, renderer, lighting)
+    layers, instances = [o.layer for o in objects], visible_instance_map(prepared.occlusion, objects)
+    spec = DatasetSpec.for_assets(assets, (scene.scene_id,))
+    loops_of = {
+        "render": lambda: render_objects(scene.intrinsics, placements, renderer, lighting),
+        "blend": lambda: FeatherBlender().blend(scene.rgb, layers, instances),
+        "encode": lambda: encode_image(0, composite, [0, 0], spec),
+    }
+    result = {}
+    for name, work in loops_of.items():
+        work()
+        started = time.perf_counter()
+        for _ in range(loops):
+            work()
+        result[name] = 1000.0 * (time.perf_counter() - started) / loops
+    renderer.close()
+    return result
 
 
 def _busy_work(_: int) -> float:
@@ -109,7 +155,7 @@ def ratio_line(name: str, value: float, target: float, unit: str = "x") -> str:
     return f"- {name}: {value:.2f}{unit} (target >= {target:g}{unit}): {verdict}"
 
 
-def report(results: dict, images: int, scaling: float) -> str:
+def report(results: dict, images: int, scaling: float, ceilings: dict) -> str:
     """The results as a Markdown table and the targets with their verdicts."""
     one = {m: results[f"{m}-1"] for m in METHODS}
     two = {m: results[f"{m}-2"] for m in METHODS}
@@ -125,6 +171,14 @@ def report(results: dict, images: int, scaling: float) -> str:
         lines.append(f"| {label} | {fmt.format(values['3D'])} | {fmt.format(values['SP-BL-SS'])} | {ratio} |")
 
     row("composites/s, 1 worker", {m: one[m]["rate_per_s"] for m in METHODS})
+    row(
+        "composites per CPU-second (per core), 1 worker",
+        {m: 1000.0 / one[m]["cpu_ms_per_image"] for m in METHODS},
+    )
+    row(
+        "cores busy, 1 worker",
+        {m: one[m]["cpu_ms_per_image"] * one[m]["rate_per_s"] / 1000.0 for m in METHODS},
+    )
     row("composites/s, 2 workers", {m: two[m]["rate_per_s"] for m in METHODS})
     row(
         "2 workers / 1 worker",
@@ -148,14 +202,31 @@ def report(results: dict, images: int, scaling: float) -> str:
         {m: two[m]["peak_rss_mb"]["driver"] for m in METHODS},
         "{:.0f}",
     )
-    per_core = one["3D"]["rate_per_s"]
+    per_core = 1000.0 / one["3D"]["cpu_ms_per_image"]
+    stage_3d = one["3D"]["stage_ms_per_image"]
+    lines += [
+        "",
+        "Ceilings (each stage alone in a tight loop over one kitchen composite, ms per image):",
+        "",
+        "| stage | in the 3D job | alone | job / alone |",
+        "|---|---:|---:|---:|",
+    ]
+    job_stage = {"render": stage_3d["render"], "encode": stage_3d["encode"]}
+    for name, alone in ceilings.items():
+        in_job = job_stage.get(name)
+        shown = "(in compose)" if in_job is None else f"{in_job:.1f}"
+        ratio = "" if in_job is None else f"{in_job / alone:.2f}"
+        lines.append(f"| {name} | {shown} | {alone:.1f} | {ratio} |")
     lines += [
         "",
         "Targets:",
-        ratio_line("3D / SP-BL-SS, 1 worker", per_core / one["SP-BL-SS"]["rate_per_s"], 0.8),
-        ratio_line("3D composites per second on one core (feathered)", per_core, 15.0, "/s"),
-        ratio_line("3D, 2 workers / 1 worker", two["3D"]["rate_per_s"] / per_core, 1.8)
+        ratio_line("3D / SP-BL-SS, 1 worker", one["3D"]["rate_per_s"] / one["SP-BL-SS"]["rate_per_s"], 1.0),
+        ratio_line("3D composites per second per core (default settings)", per_core, 20.0, "/s")
+        + f" ({one['3D']['rate_per_s']:.2f}/s of wall-clock time on one worker)",
+        ratio_line("3D, 2 workers / 1 worker", two["3D"]["rate_per_s"] / one["3D"]["rate_per_s"], 1.85)
         + f" (plain CPU work scales {scaling:.2f}x from 1 to 2 processes on this machine)",
+        f"- 3D start-up to the first image: {one['3D']['startup_s']:.2f} s (target < 3 s): "
+        + ("met" if one["3D"]["startup_s"] < 3.0 else "MISSED"),
         f"- support planes once per scene: {one['3D']['planes']['calls']} analyses for {len(SCENES)} scenes "
         f"and {images} images: {'met' if one['3D']['planes']['calls'] == len(SCENES) else 'MISSED'}",
     ]
@@ -168,6 +239,9 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path("out/bench_throughput"))
     parser.add_argument("--job", help=argparse.SUPPRESS)  # internal: run one configuration, print JSON
     args = parser.parse_args()
+    if args.job == "ceilings":
+        print(json.dumps(run_ceilings()))
+        return
     if args.job:
         method, workers = args.job.rsplit(":", 1)
         print(json.dumps(run_job(method, int(workers), args.images)))
@@ -187,10 +261,14 @@ def main() -> None:
                 file=sys.stderr,
             )
     scaling = machine_scaling()
-    text = report(results, args.images, scaling)
+    child = subprocess.run(
+        [sys.executable, __file__, "--job", "ceilings"], check=True, capture_output=True, text=True
+    )
+    ceilings = json.loads(child.stdout.strip().splitlines()[-1])
+    text = report(results, args.images, scaling, ceilings)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "result.json").write_text(
-        json.dumps({"machine": machine(), "results": results}, indent=1) + "\n"
+        json.dumps({"machine": machine(), "results": results, "ceilings": ceilings}, indent=1) + "\n"
     )
     (args.out / "result.md").write_text(text + "\n")
     print(text)
