@@ -274,8 +274,9 @@ def _canvas(height_px: int, width_px: int, colour: RGB) -> np.ndarray:
 
 def _grain(image: np.ndarray, rng: np.random.Generator, sigma: float) -> np.ndarray:
     """``image`` (H, W, 3) uint8 with Gaussian per-pixel luminance noise of ``sigma`` levels."""
-    noise = rng.normal(0.0, sigma, image.shape[:2])[..., None]
-    return np.clip(image + noise, 0, 255).astype(np.uint8)
+    grained = image.astype(np.float64)
+    grained += rng.normal(0.0, sigma, image.shape[:2])[..., None]
+    return np.clip(grained, 0, 255, out=grained).astype(np.uint8)
 
 
 def _put_text(

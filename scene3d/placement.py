@@ -159,14 +159,21 @@ def _plane_evidence(
     with np.errstate(divide="ignore"):
         crossing_z = -surface.offset_m / (rays @ surface.normal)  # <= 0: never, or behind the camera
     crossing_uv = surface.to_plane_uv(rays * np.where(crossing_z > 0, crossing_z, 0.0)[:, None])
-    near = (crossing_z > 0) & shapely.contains_xy(hull.buffer(0.5), crossing_uv[:, 0], crossing_uv[:, 1])
+    near = _inside(hull.buffer(0.5), crossing_uv, crossing_z > 0)
     tolerance = reading_tolerance_m(np.where(near, crossing_z, 0.0), clearance_m)
     beyond = near & (points_m[:, 2] > crossing_z + tolerance)
-    foot = surface.to_plane_uv(points_m)
-    standing = (surface.height_m(points_m) > clearance_m) & shapely.contains_xy(hull, foot[:, 0], foot[:, 1])
-    behind = shapely.contains_xy(hull, crossing_uv[:, 0], crossing_uv[:, 1])
-    hidden = near & standing & behind & (points_m[:, 2] < crossing_z)
+    above = near & (surface.height_m(points_m) > clearance_m) & (points_m[:, 2] < crossing_z)
+    hidden = _inside(hull, crossing_uv, _inside(hull, surface.to_plane_uv(points_m), above))
     return _PlaneEvidence(_tree(crossing_uv[beyond]), _tree(crossing_uv[hidden]))
+
+
+def _inside(polygon: shapely.Geometry, uv_m: np.ndarray, among: np.ndarray) -> np.ndarray:
+    """(N,) bool: which of the plane points (N, 2) flagged in ``among`` (N,) lie inside
+    ``polygon`` (only those are tested)."""
+    inside = np.zeros(len(uv_m), bool)
+    candidates = np.flatnonzero(among)
+    inside[candidates] = shapely.contains_xy(polygon, uv_m[candidates, 0], uv_m[candidates, 1])
+    return inside
 
 
 @dataclass(frozen=True, eq=False)

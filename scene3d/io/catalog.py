@@ -13,6 +13,7 @@ scene folder format, imported objects in ``objects/<name>/`` (see :mod:`scene3d.
 from __future__ import annotations
 
 import difflib
+import functools
 import hashlib
 import json
 import os
@@ -198,6 +199,13 @@ def list_objects(data: Path | None = None) -> dict[str, str]:
     return {**builtin, **imported}
 
 
+@functools.cache
+def builtin_object(base: str, variant: int) -> ObjectAsset:
+    """A built-in object (``soda_can``, variant 0), built once per process: the library is a pure
+    function of its arguments, and building the textures takes a noticeable part of a second."""
+    return BUILTIN_OBJECTS[base](variant)
+
+
 def load_objects(names: list[str], data: Path | None = None) -> list[ObjectAsset]:
     """Assets by name; a built-in base name (``soda_can``) stands for all its texture variants."""
     builtin = _builtin_object_names()
@@ -205,10 +213,9 @@ def load_objects(names: list[str], data: Path | None = None) -> list[ObjectAsset
     assets: list[ObjectAsset] = []
     for name in names:
         if name in TEXTURE_VARIANTS:
-            assets.extend(BUILTIN_OBJECTS[name](v) for v in range(TEXTURE_VARIANTS[name]))
+            assets.extend(builtin_object(name, v) for v in range(TEXTURE_VARIANTS[name]))
         elif name in builtin:
-            base, variant = builtin[name]
-            assets.append(BUILTIN_OBJECTS[base](variant))
+            assets.append(builtin_object(*builtin[name]))
         elif name in imported:
             assets.append(load_object(imported[name]))
         else:
