@@ -169,9 +169,12 @@ def _plane_evidence(
 
 def _inside(polygon: shapely.Geometry, uv_m: np.ndarray, among: np.ndarray) -> np.ndarray:
     """(N,) bool: which of the plane points (N, 2) flagged in ``among`` (N,) lie inside
-    ``polygon`` (only those are tested)."""
+    ``polygon`` (only those within its bounds are tested)."""
     inside = np.zeros(len(uv_m), bool)
-    candidates = np.flatnonzero(among)
+    if polygon.is_empty:
+        return inside
+    low, high = np.array(polygon.bounds[:2]), np.array(polygon.bounds[2:])
+    candidates = np.flatnonzero(among & np.all((uv_m >= low) & (uv_m <= high), axis=1))
     inside[candidates] = shapely.contains_xy(polygon, uv_m[candidates, 0], uv_m[candidates, 1])
     return inside
 

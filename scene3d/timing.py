@@ -2,7 +2,8 @@
 
 The pipeline marks its stages with ``with stage("render"): ...``. Inside
 ``with recording() as times:`` each stage's seconds and calls add up in ``times``;
-otherwise ``stage`` does nothing. Stages: planes (scene analysis, once per scene),
+otherwise ``stage`` does nothing. Stages: planes (scene analysis, and its preparation for the 3D
+compositor at the scene's first image: once each per scene),
 placement, render, compose (z-test, appearance, blending, annotation), encode, write.
 """
 

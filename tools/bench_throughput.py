@@ -188,12 +188,12 @@ def report(results: dict, images: int, scaling: float, ceilings: dict) -> str:
     for stage in STAGES[1:]:
         row(f"{stage}, ms per image", {m: one[m]["stage_ms_per_image"][stage] for m in METHODS}, "{:.1f}")
     row(
-        "planes: scene analyses (per worker run)",
+        "planes: scene analyses (+ preparations for 3D)",
         {m: one[m]["planes"]["calls"] for m in METHODS},
         "{:d}",
         False,
     )
-    row("planes: ms per scene", {m: one[m]["planes"]["ms_per_call"] for m in METHODS}, "{:.0f}")
+    row("planes: ms per call", {m: one[m]["planes"]["ms_per_call"] for m in METHODS}, "{:.0f}")
     row("start-up to first image, s, 1 worker", {m: one[m]["startup_s"] for m in METHODS}, "{:.1f}")
     row("peak RSS per worker, MB, 1 worker", {m: one[m]["peak_rss_mb"]["worker"] for m in METHODS}, "{:.0f}")
     row("peak RSS per worker, MB, 2 workers", {m: two[m]["peak_rss_mb"]["worker"] for m in METHODS}, "{:.0f}")
@@ -227,8 +227,9 @@ def report(results: dict, images: int, scaling: float, ceilings: dict) -> str:
         + f" (plain CPU work scales {scaling:.2f}x from 1 to 2 processes on this machine)",
         f"- 3D start-up to the first image: {one['3D']['startup_s']:.2f} s (target < 3 s): "
         + ("met" if one["3D"]["startup_s"] < 3.0 else "MISSED"),
-        f"- support planes once per scene: {one['3D']['planes']['calls']} analyses for {len(SCENES)} scenes "
-        f"and {images} images: {'met' if one['3D']['planes']['calls'] == len(SCENES) else 'MISSED'}",
+        f"- support planes once per scene: {one['3D']['planes']['calls']} analyses and preparations for "
+        f"{len(SCENES)} scenes and {images} images: "
+        + ("met" if one["3D"]["planes"]["calls"] == 2 * len(SCENES) else "MISSED"),
     ]
     return "\n".join(lines)
 

@@ -225,11 +225,14 @@ def _fingerprints(refs: tuple[str, ...], assets: tuple[str, ...], data: Path | N
     }
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(eq=False)
 class _UsableScene:
+    """An analysed scene with a support surface; ``preparation`` (3D compositor only) is made at
+    its first image, so a job's scene checks before the first image only analyse."""
+
     scene: Scene
     geometry: SceneGeometry
-    preparation: ScenePreparation | None  # for the 3D compositor only
+    preparation: ScenePreparation | None = None
 
 
 @dataclass(frozen=True)
@@ -270,10 +273,7 @@ class _Worker:
             except InputError as error:
                 prepared = _UnusableScene(scene.scene_id, error.reason)
             else:
-                preparation = (
-                    prepare_scene(scene, geometry, self.params) if self.config.method == "3d" else None
-                )
-                prepared = _UsableScene(scene, geometry, preparation)
+                prepared = _UsableScene(scene, geometry)
         self.scenes[ref] = prepared
         while len(self.scenes) > SCENES_KEPT:
             self.scenes.popitem(last=False)
@@ -291,6 +291,9 @@ class _Worker:
         seed = [self.config.seed, index]
         rng = np.random.default_rng(seed)
         if self.config.method == "3d":
+            if prepared.preparation is None:
+                with stage("planes"):
+                    prepared.preparation = prepare_scene(prepared.scene, prepared.geometry, self.params)
             composite = make_composite(
                 prepared.scene,
                 prepared.geometry,
