@@ -2,7 +2,7 @@
 and 2 workers, with peak memory per worker. Everything is measured in one run of this script, so
 the printed ratios compare like with like on a shared, noisy machine.
 
-    .venv/bin/python tools/bench_throughput.py [--images 200] [--out out/bench_throughput]
+    .venv/bin/python tools/bench_throughput.py [--images 200] [--rounds 3] [--out out/bench_throughput]
 
 Each configuration is one `scene3d generate` job (the built-in 640x480 rooms, five objects, 4 per
 image, default settings: feathered blending, COCO, previews) run in a fresh process, so its peak
@@ -73,6 +73,17 @@ def run_job(method: str, workers: int, images: int) -> dict:
             "ms_per_call": 1000.0 * times.seconds["planes"] / max(1, times.calls["planes"]),
         },
         "peak_rss_mb": {"driver": own, "worker": own if workers == 1 else children},
+    }
+
+
+def median_of(runs: list[dict]) -> dict:
+    """The measurements of several runs of one configuration, each number their median."""
+    first = runs[0]
+    return {
+        key: median_of([r[key] for r in runs])
+        if isinstance(first[key], dict)
+        else float(np.median([r[key] for r in runs]))
+        for key in first
     }
 
 
@@ -155,12 +166,13 @@ def ratio_line(name: str, value: float, target: float, unit: str = "x") -> str:
     return f"- {name}: {value:.2f}{unit} (target >= {target:g}{unit}): {verdict}"
 
 
-def report(results: dict, images: int, scaling: float, ceilings: dict) -> str:
+def report(results: dict, images: int, rounds: int, scaling: float, ceilings: dict) -> str:
     """The results as a Markdown table and the targets with their verdicts."""
     one = {m: results[f"{m}-1"] for m in METHODS}
     two = {m: results[f"{m}-2"] for m in METHODS}
     lines = [
-        f"Machine: {machine()}. {images} images per configuration, 640x480, 4 objects per image.",
+        f"Machine: {machine()}. {images} images per configuration, 640x480, 4 objects per image; "
+        f"every configuration run {rounds} times, in turn, and each number the median of its runs.",
         "",
         "| | 3D | SP-BL-SS | 3D / SP-BL-SS |",
         "|---|---:|---:|---:|",
@@ -190,7 +202,7 @@ def report(results: dict, images: int, scaling: float, ceilings: dict) -> str:
     row(
         "planes: scene analyses (+ preparations for 3D)",
         {m: one[m]["planes"]["calls"] for m in METHODS},
-        "{:d}",
+        "{:.0f}",
         False,
     )
     row("planes: ms per call", {m: one[m]["planes"]["ms_per_call"] for m in METHODS}, "{:.0f}")
@@ -227,7 +239,7 @@ def report(results: dict, images: int, scaling: float, ceilings: dict) -> str:
         + f" (plain CPU work scales {scaling:.2f}x from 1 to 2 processes on this machine)",
         f"- 3D start-up to the first image: {one['3D']['startup_s']:.2f} s (target < 3 s): "
         + ("met" if one["3D"]["startup_s"] < 3.0 else "MISSED"),
-        f"- support planes once per scene: {one['3D']['planes']['calls']} analyses and preparations for "
+        f"- support planes once per scene: {one['3D']['planes']['calls']:.0f} analyses and preparations for "
         f"{len(SCENES)} scenes and {images} images: "
         + ("met" if one["3D"]["planes"]["calls"] == 2 * len(SCENES) else "MISSED"),
     ]
@@ -237,6 +249,9 @@ def report(results: dict, images: int, scaling: float, ceilings: dict) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--images", type=int, default=200, help="images per configuration")
+    parser.add_argument(
+        "--rounds", type=int, default=3, help="runs of every configuration (medians are shown)"
+    )
     parser.add_argument("--out", type=Path, default=Path("out/bench_throughput"))
     parser.add_argument("--job", help=argparse.SUPPRESS)  # internal: run one configuration, print JSON
     args = parser.parse_args()
@@ -247,29 +262,33 @@ def main() -> None:
         method, workers = args.job.rsplit(":", 1)
         print(json.dumps(run_job(method, int(workers), args.images)))
         return
-    results = {}
-    for workers in WORKERS:
-        for name, method in METHODS.items():
-            child = subprocess.run(
-                [sys.executable, __file__, "--job", f"{method}:{workers}", "--images", str(args.images)],
-                check=True,
-                capture_output=True,
-                text=True,
-            )
-            results[f"{name}-{workers}"] = json.loads(child.stdout.strip().splitlines()[-1])
-            print(
-                f"{name}, {workers} worker(s): {results[f'{name}-{workers}']['rate_per_s']:.2f}/s",
-                file=sys.stderr,
-            )
+    runs: dict[str, list[dict]] = {}
+    for round_number in range(args.rounds):
+        for workers in WORKERS:
+            for name, method in METHODS.items():
+                child = subprocess.run(
+                    [sys.executable, __file__, "--job", f"{method}:{workers}", "--images", str(args.images)],
+                    check=True,
+                    capture_output=True,
+                    text=True,
+                )
+                run = json.loads(child.stdout.strip().splitlines()[-1])
+                runs.setdefault(f"{name}-{workers}", []).append(run)
+                print(
+                    f"round {round_number + 1}: {name}, {workers} worker(s): {run['rate_per_s']:.2f}/s",
+                    file=sys.stderr,
+                )
+    results = {key: median_of(values) for key, values in runs.items()}
     scaling = machine_scaling()
     child = subprocess.run(
         [sys.executable, __file__, "--job", "ceilings"], check=True, capture_output=True, text=True
     )
     ceilings = json.loads(child.stdout.strip().splitlines()[-1])
-    text = report(results, args.images, scaling, ceilings)
+    text = report(results, args.images, args.rounds, scaling, ceilings)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "result.json").write_text(
-        json.dumps({"machine": machine(), "results": results, "ceilings": ceilings}, indent=1) + "\n"
+        json.dumps({"machine": machine(), "results": results, "runs": runs, "ceilings": ceilings}, indent=1)
+        + "\n"
     )
     (args.out / "result.md").write_text(text + "\n")
     print(text)
