@@ -13,6 +13,7 @@ import functools
 from collections import Counter
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 import shapely
 from scipy.spatial import cKDTree
@@ -225,13 +226,15 @@ class PlacementSpace:
         orders = [np.argsort(uv[:, 0], kind="stable") for uv in self.pixel_uv_m]
         return tuple((order, uv[order, 0]) for order, uv in zip(orders, self.pixel_uv_m, strict=True))
 
-    def supported_cells(self, gap_m: float) -> tuple[np.ndarray, np.ndarray]:
+    def supported_cells(self, gap_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Where a base centre can be supported, for drawing positions by area: the centres
         (K, 2) of the SUPPORT_CELL_M squares tiling each plane's hull whose centre is supported
-        (see support; ``gap_m`` as there), and the plane's first surface index (K,) for each.
-        Computed once per gap."""
+        (see support; ``gap_m`` as there), the plane's first surface index (K,) for each, and
+        each one's clearance (K,): about how far (metres) support reaches around its centre (a
+        distance transform of the cells), and no farther than the nearest point where the camera
+        sees through the plane. Computed once per gap."""
         if gap_m not in self._cells:
-            centres, owners = [np.zeros((0, 2))], [np.zeros(0, int)]
+            centres, owners, clearances = [np.zeros((0, 2))], [np.zeros(0, int)], [np.zeros(0)]
             for index, (hull, group) in enumerate(zip(self.hull, self.same_plane, strict=True)):
                 if group[0] != index or hull.is_empty:
                     continue
@@ -241,15 +244,27 @@ class PlacementSpace:
                     for a, b in zip(low, high, strict=True)
                 )
                 grid = np.stack(np.meshgrid(u, v), axis=-1).reshape(-1, 2)
-                grid = grid[shapely.contains_xy(hull, grid[:, 0], grid[:, 1])]
-                kept = grid[self._support_of(index, grid, gap_m)[1]]
-                centres.append(kept)
-                owners.append(np.full(len(kept), index))
-            self._cells[gap_m] = (np.concatenate(centres), np.concatenate(owners))
+                supported = shapely.contains_xy(hull, grid[:, 0], grid[:, 1])
+                supported[supported] = self._support_of(index, grid[supported], gap_m)[1]
+                cells = np.pad(supported.reshape(len(v), len(u)), 1).astype(np.uint8)
+                distance = cv2.distanceTransform(cells, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)[1:-1, 1:-1]
+                clearance = (distance.ravel()[supported] - 0.5) * SUPPORT_CELL_M
+                see_through = self.evidence[index].see_through
+                if see_through is not None and supported.any():
+                    clearance = np.minimum(clearance, see_through.query(grid[supported])[0])
+                centres.append(grid[supported])
+                owners.append(np.full(int(supported.sum()), index))
+                clearances.append(clearance)
+            self._cells[gap_m] = (np.concatenate(centres), np.concatenate(owners), np.concatenate(clearances))
         return self._cells[gap_m]
 
+    def cells_for(self, gap_m: float, reach_m: float) -> np.ndarray:
+        """Indices into supported_cells(gap_m) of the cells a footprint of radius ``reach_m``
+        may fit around (clearance within one cell of it: the support check decides)."""
+        return np.flatnonzero(self.supported_cells(gap_m)[2] >= reach_m - SUPPORT_CELL_M)
+
     @functools.cached_property
-    def _cells(self) -> dict[float, tuple[np.ndarray, np.ndarray]]:
+    def _cells(self) -> dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]]:
         return {}
 
     def _support_of(self, index: int, points_uv_m: np.ndarray, gap_m: float) -> tuple[np.ndarray, np.ndarray]:
@@ -322,19 +337,20 @@ def placement_space(
 
 
 def _draw_position(
-    space: PlacementSpace, rng: np.random.Generator, params: PlacementParams
+    space: PlacementSpace, rng: np.random.Generator, params: PlacementParams, cells: np.ndarray | None
 ) -> tuple[int, np.ndarray] | None:
-    """A surface index and base centre (plane coordinates) drawn as ``params.positions`` says,
-    or None when there is nowhere to draw from."""
+    """A surface index and base centre (plane coordinates) drawn as ``params.positions`` says:
+    for "area" from ``cells`` (indices into space.supported_cells, see PlacementSpace.cells_for);
+    None when there is nowhere to draw from."""
     if params.positions == "pixels":
         offsets = space.pixel_offsets
         draw = int(rng.integers(offsets[-1]))
         index = int(np.searchsorted(offsets, draw, side="right") - 1)
         return index, space.pixel_uv_m[index][draw - offsets[index]]
-    centres, owners = space.supported_cells(params.hidden_support_gap_m)
-    if len(centres) == 0:
+    if cells is None or len(cells) == 0:
         return None
-    cell = int(rng.integers(len(centres)))
+    centres, owners, _ = space.supported_cells(params.hidden_support_gap_m)
+    cell = int(cells[rng.integers(len(cells))])
     return int(owners[cell]), centres[cell] + rng.uniform(-SUPPORT_CELL_M / 2, SUPPORT_CELL_M / 2, 2)
 
 
@@ -406,8 +422,12 @@ def place_asset(
     """
     rest = choose_rest(asset, rng, params.upright_probability)
     size_m = max(rest.height_m, 2.0 * rest.footprint_radius_m)
+    smallest = min([rest.footprint_radius_m, *(view.asset.footprint_radius_m for view in asset.views)])
+    cells = None
+    if params.positions == "area":
+        cells = space.cells_for(params.hidden_support_gap_m, smallest + params.margin_m)
     for _ in range(params.attempts_per_object):
-        drawn = _draw_position(space, rng, params)
+        drawn = _draw_position(space, rng, params, cells)
         if drawn is None:
             return None
         index, uv = drawn

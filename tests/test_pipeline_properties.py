@@ -177,7 +177,7 @@ def test_batched_candidates_give_what_trying_them_one_by_one_gives(renderer, see
     scene, geometry = scene_and_geometry("demo_kitchen_0001")
     params = CompositeParams(min_visib_fract=0.99, max_overlap=0.0)
     expected, refusals, rejected = one_at_a_time(scene, geometry, 14, seed, renderer, params)
-    assert rejected >= 9
+    assert rejected >= 5
     rng = np.random.default_rng(seed)
     composite = make_composite(scene, geometry, ASSETS, 14, rng, renderer, params=params)
     assert [p.asset.name for p in composite.placements] == [p.asset.name for p in expected]
