@@ -144,6 +144,18 @@ def _stable_poses(mesh: trimesh.Trimesh) -> tuple[tuple[np.ndarray, np.ndarray] 
     return None, "it has no inside to rest on (a degenerate hull), so it lies only upright"
 
 
+def _plausible_poses(arrays: dict[str, np.ndarray]) -> bool:
+    """Whether cached stable poses have the shapes and values trimesh gives: K rigid 4x4
+    transforms and K probabilities in [0, 1]."""
+    transforms, probabilities = arrays["transforms"], arrays["probabilities"]
+    if transforms.ndim != 3 or transforms.shape[1:] != (4, 4) or probabilities.shape != transforms.shape[:1]:
+        return False
+    if not (np.all(np.isfinite(transforms)) and np.all((probabilities >= 0) & (probabilities <= 1))):
+        return False
+    rotations = transforms[:, :3, :3]
+    return bool(np.allclose(rotations @ rotations.transpose(0, 2, 1), np.eye(3), atol=1e-6))
+
+
 def _searched_stable_poses(mesh: trimesh.Trimesh, centre: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """trimesh's stable poses of ``mesh`` about ``centre``: transforms (K, 4, 4) and their
     probabilities (K,). The search is seconds for a large mesh, so its result is kept in the
@@ -163,7 +175,7 @@ def _searched_stable_poses(mesh: trimesh.Trimesh, centre: np.ndarray) -> tuple[n
             "probabilities": np.asarray(probabilities, np.float64),
         }
 
-    found = cached_arrays("stable_poses", key, ("transforms", "probabilities"), search)
+    found = cached_arrays("stable_poses", key, ("transforms", "probabilities"), search, _plausible_poses)
     return found["transforms"], found["probabilities"]
 
 

@@ -79,3 +79,20 @@ def test_an_unwritable_or_disabled_cache_still_gives_the_result(tmp_path: Path, 
 def test_keys_tell_apart_what_concatenation_would_not() -> None:
     assert cache_key(b"ab", b"c") != cache_key(b"a", b"bc")
     assert cache_key("x") == cache_key(b"x")
+
+
+def test_a_tampered_entry_of_the_right_layout_is_not_believed(cache: Path) -> None:
+    """An entry with the right names but impossible poses (not rigid, a probability of 7) or
+    the wrong shapes is computed again, and the poses are trimesh's."""
+    computed = _poses(mug(0))
+    (entry,) = (cache / "stable_poses").glob("*.npz")
+    for transforms, probabilities in (
+        (np.full((2, 4, 4), 3.0), np.array([0.5, 0.5])),
+        (np.tile(np.eye(4), (2, 1, 1)), np.array([7.0, 0.5])),
+        (np.eye(4), np.array([1.0])),
+    ):
+        np.savez(entry, transforms=transforms, probabilities=probabilities)
+        again = _poses(mug(0))
+        assert len(again) == len(computed)
+        for (a, pa), (b, pb) in zip(again, computed, strict=True):
+            assert np.array_equal(a, b) and pa == pb

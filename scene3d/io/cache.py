@@ -47,18 +47,29 @@ def cache_key(*parts: bytes | str) -> str:
     return digest.hexdigest()
 
 
+MAX_ENTRY_BYTES = 1 << 26
+"""Largest cache entry read (64 MiB); a larger file is taken for damage and replaced."""
+
+
 def cached_arrays(
-    namespace: str, key: str, names: tuple[str, ...], compute: Callable[[], dict[str, np.ndarray]]
+    namespace: str,
+    key: str,
+    names: tuple[str, ...],
+    compute: Callable[[], dict[str, np.ndarray]],
+    valid: Callable[[dict[str, np.ndarray]], bool] = lambda arrays: True,
 ) -> dict[str, np.ndarray]:
     """The arrays ``names`` that ``compute()`` returns for ``key``, read from the cache when an
-    entry holds exactly those names, else computed and stored there."""
+    entry holds exactly those names and ``valid`` accepts them (shapes, finiteness), else
+    computed and stored there."""
     folder = cache_dir()
     path = None if folder is None else folder / namespace / f"{key}.npz"
-    if path is not None and path.is_file():
+    if path is not None and path.is_file() and path.stat().st_size <= MAX_ENTRY_BYTES:
         try:
             with np.load(path, allow_pickle=False) as entry:
                 if set(entry.files) == set(names):
-                    return {name: entry[name] for name in names}
+                    arrays = {name: entry[name] for name in names}
+                    if valid(arrays):
+                        return arrays
         except (OSError, ValueError, EOFError, zipfile.BadZipFile):
             pass  # damaged: computed again and replaced below
     arrays = compute()
