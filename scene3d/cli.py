@@ -29,6 +29,7 @@ from scene3d.detection.params import MODELS, AugmentParams, TrainParams
 from scene3d.errors import STOP_SIGNALS, InputError, Interrupted, JobError, Scene3dError, excerpt, one_line
 from scene3d.geometry import analyse_scene
 from scene3d.io import catalog, nyu_labeled
+from scene3d.io.cache import cache_dir
 from scene3d.io.fetch import NYU_LABELED_URL, download
 from scene3d.io.files import check_apart, check_output_dir, json_bytes, staged_dir, write_member
 from scene3d.io.images import encode_png
@@ -985,11 +986,13 @@ def main(argv: list[str] | None = None) -> int:
 def _check_output_place(out: Path, data: Path | None) -> None:
     """InputError unless ``out`` may be written whatever the command: not a symbolic link
     (replacing it would replace the folder it points to), and apart from the catalog (the
-    data folder's scenes and objects, the built-in assets)."""
+    data folder's scenes and objects, the built-in assets) and the cache folder."""
     if Path(out).is_symlink():
         raise InputError(out, "is a symbolic link; name the folder itself")
     folder = catalog.data_dir(data)
-    check_apart(out, [folder / "scenes", folder / "objects", catalog.assets_dir()])
+    cache = cache_dir()
+    kept = [folder / "scenes", folder / "objects", catalog.assets_dir(), *([cache] if cache else [])]
+    check_apart(out, kept)
 
 
 def _check_source_outside_catalog(sources: list[Path], data: Path | None) -> None:

@@ -145,15 +145,25 @@ def _stable_poses(mesh: trimesh.Trimesh) -> tuple[tuple[np.ndarray, np.ndarray] 
 
 
 def _plausible_poses(arrays: dict[str, np.ndarray]) -> bool:
-    """Whether cached stable poses have the shapes and values trimesh gives: K rigid 4x4
-    transforms and K probabilities in [0, 1]."""
+    """Whether cached stable poses look like trimesh's: K >= 1 float64 rigid transforms (4x4,
+    rotation with determinant +1, bottom row 0 0 0 1, translation within 100 m) and K float64
+    probabilities in [0, 1] with a sum in (0, 1]."""
     transforms, probabilities = arrays["transforms"], arrays["probabilities"]
+    if transforms.dtype != np.float64 or probabilities.dtype != np.float64:
+        return False
     if transforms.ndim != 3 or transforms.shape[1:] != (4, 4) or probabilities.shape != transforms.shape[:1]:
         return False
-    if not (np.all(np.isfinite(transforms)) and np.all((probabilities >= 0) & (probabilities <= 1))):
+    if len(transforms) == 0 or not (np.all(np.isfinite(transforms)) and np.all(np.isfinite(probabilities))):
         return False
     rotations = transforms[:, :3, :3]
-    return bool(np.allclose(rotations @ rotations.transpose(0, 2, 1), np.eye(3), atol=1e-6))
+    return bool(
+        np.allclose(rotations @ rotations.transpose(0, 2, 1), np.eye(3), atol=1e-6)
+        and np.allclose(np.linalg.det(rotations), 1.0, atol=1e-6)
+        and np.array_equal(transforms[:, 3], np.tile([0.0, 0.0, 0.0, 1.0], (len(transforms), 1)))
+        and np.all(np.abs(transforms[:, :3, 3]) <= 100.0)
+        and np.all((probabilities >= 0) & (probabilities <= 1))
+        and 0 < probabilities.sum() <= 1 + 1e-6
+    )
 
 
 def _searched_stable_poses(mesh: trimesh.Trimesh, centre: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

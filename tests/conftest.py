@@ -26,7 +26,7 @@ _TEST_CACHE: list[str] = []
 def pytest_configure(config) -> None:
     """Tests keep their cache (scene3d.io.cache) out of the user's home: one folder per run,
     removed at its end."""
-    if "SCENE3D_CACHE" not in os.environ:
+    if not os.environ.get("SCENE3D_CACHE", "").strip():
         _TEST_CACHE.append(tempfile.mkdtemp(prefix="scene3d-test-cache-"))
         os.environ["SCENE3D_CACHE"] = _TEST_CACHE[0]
 

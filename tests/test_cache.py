@@ -96,3 +96,61 @@ def test_a_tampered_entry_of_the_right_layout_is_not_believed(cache: Path) -> No
         assert len(again) == len(computed)
         for (a, pa), (b, pb) in zip(again, computed, strict=True):
             assert np.array_equal(a, b) and pa == pb
+
+
+@pytest.mark.parametrize(
+    "damage",
+    [
+        "text transforms",
+        "record probabilities",
+        "no pose",
+        "mirror",
+        "bottom row",
+        "far away",
+        "float16",
+        "zero",
+    ],
+)
+def test_implausible_cached_poses_are_searched_again(cache: Path, damage: str) -> None:
+    """Each was read as poses (or raised) before: the third hostile pass's tampered entries."""
+    computed = _poses(mug(0))
+    (entry,) = (cache / "stable_poses").glob("*.npz")
+    with np.load(entry) as original:
+        transforms, probabilities = original["transforms"].copy(), original["probabilities"].copy()
+    if damage == "text transforms":
+        transforms = transforms.astype(str)
+    elif damage == "record probabilities":
+        probabilities = probabilities.astype([("a", "f8")])
+    elif damage == "no pose":
+        transforms, probabilities = transforms[:0], probabilities[:0]
+    elif damage == "mirror":
+        transforms[:, :3, 0] *= -1
+    elif damage == "bottom row":
+        transforms[:, 3] = 5.0
+    elif damage == "far away":
+        transforms[:, :3, 3] = 1e300
+    elif damage == "float16":
+        transforms = transforms.astype(np.float16)
+    else:
+        probabilities[:] = 0.0
+    np.savez(entry, transforms=transforms, probabilities=probabilities)
+    again = _poses(mug(0))
+    assert [p for _, p in again] == [p for _, p in computed]
+    assert all(np.array_equal(a, b) for (a, _), (b, _) in zip(again, computed, strict=True))
+
+
+def test_a_cache_folder_that_cannot_be_looked_into_still_gives_the_result(
+    tmp_path: Path, monkeypatch
+) -> None:
+    """A path too long for the file system (stat raised, not only opening)."""
+    monkeypatch.setenv("SCENE3D_CACHE", str(tmp_path / ("a" * 300)))
+    result = cached_arrays("test", cache_key("x"), ("a",), lambda: {"a": np.ones(2)})
+    assert np.array_equal(result["a"], np.ones(2))
+
+
+@pytest.mark.parametrize("value", ["off", "OFF", " Off "])
+def test_off_in_any_case_turns_the_cache_off(tmp_path: Path, monkeypatch, value: str) -> None:
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("SCENE3D_CACHE", value)
+    cached_arrays("test", cache_key("x"), ("a",), lambda: {"a": np.ones(2)})
+    assert list(tmp_path.iterdir()) == []

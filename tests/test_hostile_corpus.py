@@ -845,3 +845,36 @@ def test_a_sequence_asked_for_more_objects_than_fit_stops_and_says_so(
     code, _, err = run_cli(capsys, *args)
     assert code == 0, err
     assert "of 100000 objects placed: the surfaces seen had no free spot for more" in err
+
+
+# -- found by the third hostile pass (2026-12-15, the speed work) ----------------------------
+
+
+def test_more_objects_per_image_than_any_image_holds_is_one_line(capsys, tmp_path: Path) -> None:
+    """place compared the 3D composites with 2D pastes of a list that long (7 TiB)."""
+    place = [
+        "place",
+        "--scene",
+        "demo_shelf_0001",
+        "--per-image",
+        "1000000000000",
+        "--out",
+        str(tmp_path / "o"),
+    ]
+    code, out, err = run_cli(capsys, *place)
+    assert code == 2 and out == ""
+    one_line_error(err, "objects_per_image: must be at most 1000")
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("inside", ["cache", "o/cache"])
+def test_an_output_holding_the_cache_folder_is_refused(
+    capsys, tmp_path: Path, monkeypatch, inside: str
+) -> None:
+    """The cache was written into the output before the output was checked."""
+    monkeypatch.setenv("SCENE3D_CACHE", str(tmp_path / inside))
+    out = tmp_path / ("o" if inside == "o/cache" else "")
+    place = ["place", "--scene", "demo_shelf_0001", "--per-image", "1", "--no-compare", "--overwrite"]
+    code, _, err = run_cli(capsys, *place, "--out", str(out))
+    assert code == 2
+    one_line_error(err, "holds the input")

@@ -77,7 +77,7 @@ def test_visibility_and_boxes_match_a_ray_cast_over_seeds(renderer) -> None:
     geometry = analyse_scene(scene)
     params = CompositeParams(sensor=None)
     truncated = occluded = 0
-    for seed in range(4):
+    for seed in range(6):
         rng = np.random.default_rng(seed)
         composite = make_composite(scene, geometry, ASSETS, 6, rng, renderer, params=params)
         placed = []

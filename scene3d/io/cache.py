@@ -1,11 +1,13 @@
 """A cache on disk for results that are slow to compute and fixed by their inputs (the stable
 poses of a mesh): arrays in ``.npz`` files (no pickles) named by a SHA-256 of the inputs.
 
-The folder is ``$SCENE3D_CACHE``, else ``$XDG_CACHE_HOME/scene3d``, else ``~/.cache/scene3d``;
-``SCENE3D_CACHE=off`` turns the cache off. The cache only ever saves time: an entry that cannot
-be read (damaged, truncated, of another layout) is computed again and replaced, and a folder
-that cannot be written is left alone (the result is still returned). Entries are written
-atomically, so processes sharing the folder never read half an entry.
+The folder is ``$SCENE3D_CACHE`` (if set and not empty), else ``$XDG_CACHE_HOME/scene3d``,
+else ``~/.cache/scene3d``; ``SCENE3D_CACHE=off`` (any case) turns the cache off. A command's
+output folder may not hold the cache folder (scene3d.cli refuses it, as it refuses the
+catalog). The cache only ever saves time: an entry that cannot be read in any way (permissions,
+damage, another layout, implausible values) is computed again and replaced, and a folder that
+cannot be written is left alone (the result is still returned). Entries are written atomically,
+so processes sharing the folder never read half an entry.
 """
 
 from __future__ import annotations
@@ -14,7 +16,6 @@ import contextlib
 import hashlib
 import io
 import os
-import zipfile
 from collections.abc import Callable
 from pathlib import Path
 
@@ -29,8 +30,8 @@ CACHE_VERSION = 1
 
 def cache_dir() -> Path | None:
     """The cache folder (see the module docstring), or None when the cache is off."""
-    override = os.environ.get("SCENE3D_CACHE")
-    if override == "off":
+    override = os.environ.get("SCENE3D_CACHE", "").strip()
+    if override.lower() == "off":
         return None
     if override:
         return Path(override)
@@ -63,19 +64,20 @@ def cached_arrays(
     computed and stored there."""
     folder = cache_dir()
     path = None if folder is None else folder / namespace / f"{key}.npz"
-    if path is not None and path.is_file() and path.stat().st_size <= MAX_ENTRY_BYTES:
+    if path is not None:
         try:
-            with np.load(path, allow_pickle=False) as entry:
-                if set(entry.files) == set(names):
-                    arrays = {name: entry[name] for name in names}
-                    if valid(arrays):
-                        return arrays
-        except (OSError, ValueError, EOFError, zipfile.BadZipFile):
-            pass  # damaged: computed again and replaced below
+            if path.is_file() and path.stat().st_size <= MAX_ENTRY_BYTES:
+                with np.load(path, allow_pickle=False) as entry:
+                    if set(entry.files) == set(names):
+                        arrays = {name: entry[name] for name in names}
+                        if valid(arrays):
+                            return arrays
+        except Exception:  # unreadable in any way (permissions, damage, odd dtypes): computed again
+            pass
     arrays = compute()
     if path is not None:
         buffer = io.BytesIO()
         np.savez(buffer, **{name: np.asarray(arrays[name]) for name in names})
-        with contextlib.suppress(JobError):  # an unwritable cache costs time, never the result
+        with contextlib.suppress(JobError, OSError):  # an unwritable cache costs time, never the result
             write_bytes_atomic(path, buffer.getvalue())
     return arrays

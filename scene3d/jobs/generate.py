@@ -132,6 +132,9 @@ class JobConfig:
             fail("assets", "no object given")
         if self.images < 1 or self.objects_per_image < 1:
             fail("images" if self.images < 1 else "objects_per_image", "must be at least 1")
+        if self.objects_per_image > MAX_OBJECTS_PER_IMAGE:
+            limit = MAX_OBJECTS_PER_IMAGE
+            fail("objects_per_image", f"must be at most {limit}, got {self.objects_per_image}")
         if self.seed < 0:
             fail("seed", f"must be 0 or more, got {self.seed}")
         if self.blend not in BLENDERS:
@@ -240,6 +243,10 @@ class _UnusableScene:
     scene_id: str
     reason: str
 
+
+MAX_OBJECTS_PER_IMAGE = 1000
+"""Most objects one composite may ask for (far more than an image holds: placement stops when
+no spot is left, see CompositeParams.rejection_budget)."""
 
 SCENES_KEPT = 4
 """Analysed scenes a worker keeps: memory stays flat over any number of scenes."""
