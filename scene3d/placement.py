@@ -422,9 +422,9 @@ def place_asset(
     """
     rest = choose_rest(asset, rng, params.upright_probability)
     size_m = max(rest.height_m, 2.0 * rest.footprint_radius_m)
-    smallest = min([rest.footprint_radius_m, *(view.asset.footprint_radius_m for view in asset.views)])
     cells = None
     if params.positions == "area":
+        smallest = min([rest.footprint_radius_m, *(view.asset.footprint_radius_m for view in asset.views)])
         cells = space.cells_for(params.hidden_support_gap_m, smallest + params.margin_m)
     for _ in range(params.attempts_per_object):
         drawn = _draw_position(space, rng, params, cells)

@@ -107,7 +107,7 @@ def _look_along(direction: np.ndarray) -> np.ndarray:
 
 LLVMPIPE_THREADS = 0
 """Mesa's software rasteriser (llvmpipe) draws in the calling thread: its helper threads cost more
-in hand-offs than they win on canvases this small (measured: 13% less CPU time per composite,
+in hand-offs than they win on canvases this small (measured: 12-16% less CPU time per composite,
 and a 2-worker job no slower), and the worker processes are the parallelism. ``LP_NUM_THREADS``
 set by the user is kept; GPU drivers ignore it."""
 
@@ -350,13 +350,6 @@ def render_objects(
     return [
         _rendered_object(intrinsics, p, w, r) for p, w, r in zip(placements, windows, renders, strict=True)
     ]
-
-
-def render_object(
-    intrinsics: Intrinsics, placement: Placement, renderer: Renderer, lighting: Lighting
-) -> RenderedObject:
-    """A placement rendered alone on a canvas around its projection (see render_window)."""
-    return render_objects(intrinsics, [placement], renderer, lighting)[0]
 
 
 def _rendered_object(

@@ -499,7 +499,7 @@ class SequenceLook:
 def _rendered(
     scene: Scene, placements: list[Placement], renderer: Renderer, lighting: Lighting
 ) -> list[RenderedObject]:
-    return render_objects(scene.intrinsics, list(placements), renderer, lighting)
+    return render_objects(scene.intrinsics, placements, renderer, lighting)
 
 
 def sequence_look(

@@ -8,7 +8,7 @@ from scene3d.annotate import tight_box
 from scene3d.compose import OcclusionParams, visible_instances
 from scene3d.library import soda_can
 from scene3d.placement import Placement
-from scene3d.render import Lighting, render_object
+from scene3d.render import Lighting, render_objects
 from scene3d.scene import Scene
 from scene3d.synth.raycast import box, raycast
 
@@ -27,7 +27,7 @@ def test_can_behind_the_table_edge_is_partly_hidden(renderer) -> None:
     can = soda_can()
     pose = upright_at((0.05, 0.3, 0.9))
     placement = Placement(can, pose, 0, np.zeros(2), 0.0, can.footprint_radius_m, can.height_m)
-    rendered = render_object(NYU, placement, renderer, Lighting())
+    rendered = render_objects(NYU, [placement], renderer, Lighting())[0]
     instances = visible_instances(
         scene.depth_m, [rendered.depth_m], OcclusionParams(), [rendered.layer.origin_xy]
     )

@@ -17,7 +17,7 @@ from scene3d.io.catalog import load_scene
 from scene3d.library import bottle, cereal_box, mug, soda_can
 from scene3d.pipeline import CompositeParams, _rejection, make_composite, prepare_scene
 from scene3d.placement import place_asset, placement_space
-from scene3d.render import Lighting, render_object
+from scene3d.render import Lighting, render_objects
 from scene3d.scene import Scene
 
 from scenes import room_frame
@@ -161,7 +161,9 @@ def one_at_a_time(scene, geometry, count: int, seed: int, renderer, params: Comp
         placed = tuple(o.placement for o in accepted)
         placement = place_asset(prepared.space, asset, rng, params.placement, placed, refusals)
         candidate = (
-            None if placement is None else render_object(scene.intrinsics, placement, renderer, lighting)
+            None
+            if placement is None
+            else render_objects(scene.intrinsics, [placement], renderer, lighting)[0]
         )
         if candidate is not None and _rejection([*accepted, candidate], prepared.occlusion, params) is None:
             accepted.append(candidate)

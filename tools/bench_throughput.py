@@ -246,6 +246,17 @@ def report(results: dict, images: int, rounds: int, scaling: float, ceilings: di
     return "\n".join(lines)
 
 
+def _in_child(job: str, images: int) -> dict:
+    """What this script prints for ``--job job`` run in a fresh Python process."""
+    child = subprocess.run(
+        [sys.executable, __file__, "--job", job, "--images", str(images)],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
+    return json.loads(child.stdout.strip().splitlines()[-1])
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--images", type=int, default=200, help="images per configuration")
@@ -266,13 +277,7 @@ def main() -> None:
     for round_number in range(args.rounds):
         for workers in WORKERS:
             for name, method in METHODS.items():
-                child = subprocess.run(
-                    [sys.executable, __file__, "--job", f"{method}:{workers}", "--images", str(args.images)],
-                    check=True,
-                    capture_output=True,
-                    text=True,
-                )
-                run = json.loads(child.stdout.strip().splitlines()[-1])
+                run = _in_child(f"{method}:{workers}", args.images)
                 runs.setdefault(f"{name}-{workers}", []).append(run)
                 print(
                     f"round {round_number + 1}: {name}, {workers} worker(s): {run['rate_per_s']:.2f}/s",
@@ -280,10 +285,7 @@ def main() -> None:
                 )
     results = {key: median_of(values) for key, values in runs.items()}
     scaling = machine_scaling()
-    child = subprocess.run(
-        [sys.executable, __file__, "--job", "ceilings"], check=True, capture_output=True, text=True
-    )
-    ceilings = json.loads(child.stdout.strip().splitlines()[-1])
+    ceilings = _in_child("ceilings", args.images)
     text = report(results, args.images, args.rounds, scaling, ceilings)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "result.json").write_text(
