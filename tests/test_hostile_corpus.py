@@ -296,7 +296,7 @@ def test_resume_refuses_a_scene_changed_since_the_job_started(capsys, tmp_path: 
 @pytest.mark.slow
 def test_sigterm_during_place_leaves_no_staging_folder(tmp_path: Path) -> None:
     out = tmp_path / "out"
-    command = [sys.executable, "-m", "scene3d", "place", "--scene", "demo_shelf_0001", "--images", "40"]
+    command = [sys.executable, "-m", "scene3d", "place", "--scene", "demo_shelf_0001", "--images", "400"]
     process = subprocess.Popen(
         [*command, "--no-compare", "--out", str(out)],
         start_new_session=True,
