@@ -87,18 +87,23 @@ class ShadowParams:
 
 def distance_to_convex_polygon(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
     """Distance (N,) of points (N, 2) to a convex polygon given by its vertices in order
-    (M, 2), 0 inside it; M < 3 (a segment or a point) works too."""
-    px, py = points[:, 0:1], points[:, 1:2]
-    ax, ay = polygon[:, 0], polygon[:, 1]
-    ex, ey = np.roll(ax, -1) - ax, np.roll(ay, -1) - ay
-    ox, oy = px - ax, py - ay  # (N, M): from each edge's start to each point
-    t = np.clip((ox * ex + oy * ey) / np.maximum(ex * ex + ey * ey, 1e-30), 0.0, 1.0)
-    dx, dy = ox - t * ex, oy - t * ey
-    distance = np.sqrt((dx * dx + dy * dy).min(axis=1))
-    if len(polygon) >= 3:
+    (M, 2), 0 inside it; M < 3 (a segment or a point) works too. One edge at a time, so the
+    temporaries are (N,) and stay in cache."""
+    px, py = points[:, 0], points[:, 1]
+    closest = np.full(len(points), np.inf)
+    left_of_all, right_of_all = np.ones(len(points), bool), np.ones(len(points), bool)
+    for (ax, ay), (bx, by) in zip(polygon, np.roll(polygon, -1, axis=0), strict=True):
+        ex, ey = bx - ax, by - ay
+        ox, oy = px - ax, py - ay  # from the edge's start to each point
+        t = np.clip((ox * ex + oy * ey) / max(ex * ex + ey * ey, 1e-30), 0.0, 1.0)
+        dx, dy = ox - t * ex, oy - t * ey
+        np.minimum(closest, dx * dx + dy * dy, out=closest)
         cross = ex * oy - ey * ox
-        inside = np.all(cross >= 0, axis=1) | np.all(cross <= 0, axis=1)
-        distance[inside] = 0.0
+        left_of_all &= cross >= 0
+        right_of_all &= cross <= 0
+    distance = np.sqrt(closest)
+    if len(polygon) >= 3:
+        distance[left_of_all | right_of_all] = 0.0
     return distance
 
 
@@ -299,7 +304,7 @@ def contact_shadowed(
     light = np.ones(background_rgb.shape[0] * background_rgb.shape[1], np.float32)
     for placement in placements:
         for index in space.same_plane[placement.surface_index]:
-            uv = space.surfaces[index].to_plane_uv(placement.vertices_m).astype(np.float32)
+            uv = space.surfaces[index].to_plane_uv(placement.hull_vertices_m).astype(np.float32)
             near, factor = shadow_factors(
                 space.pixel_uv_m[index],
                 footprint_outline(cv2.convexHull(uv)),

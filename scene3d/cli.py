@@ -173,6 +173,13 @@ def _add_composite_options(parser: argparse.ArgumentParser) -> None:
         help="write the objects' exact depth, not as the scene's depth sensor reads it",
     )
     parser.add_argument(
+        "--antialias",
+        action="store_true",
+        default=None,
+        help="anti-alias the objects' colour edges (4x multisampling: about three times the rendering "
+        "time on a software renderer; the feathered blend softens edges either way)",
+    )
+    parser.add_argument(
         "--no-previews", action="store_false", dest="previews", default=None, help="write no preview pictures"
     )
     parser.add_argument(
@@ -197,6 +204,7 @@ _COMPOSITE_KEYS = (
     "shadow_strength",
     "sensor_effects",
     "sensor_depth",
+    "antialias",
     "previews",
     "method",
     "seed",

@@ -20,6 +20,7 @@ import numpy as np
 import shapely
 import trimesh
 from PIL import Image
+from scipy.spatial import ConvexHull, QhullError
 from shapely.geometry import Polygon
 
 from scene3d.errors import InputError
@@ -117,6 +118,17 @@ class ObjectAsset:
             radius = float(np.max(np.linalg.norm(centred[:, :2], axis=1)))
             poses.append(RestingPose(transform, radius, float(high[2] - low[2]), float(probability)))
         return tuple(poses), None
+
+    @cached_property
+    def hull_vertices(self) -> np.ndarray:
+        """The mesh's vertices on its convex hull (K, 3), object frame: every extreme point of
+        a projection of the object (parallel or perspective, in front of the camera) is one of
+        them, so outlines and boxes need only these. All vertices for a flat mesh (a sprite)."""
+        vertices = np.asarray(self.mesh.vertices)
+        try:
+            return vertices[ConvexHull(vertices).vertices]
+        except QhullError:
+            return vertices
 
     @property
     def is_sprite(self) -> bool:

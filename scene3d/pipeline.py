@@ -60,6 +60,10 @@ class CompositeParams:
         blend: how the objects are blended in, a key of scene3d.compose.BLENDERS.
         sensor_depth: the objects' depth read as the scene's depth sensor would (noise,
             quantisation, holes; see scene3d.sensor) rather than exact; annotations stay exact.
+        antialias: the objects' colour and coverage 4x multisampled over each pixel, rather than
+            taken at its centre (about three times the rendering time on a software renderer;
+            the feathered blend softens edges either way); depth and masks are those at pixel
+            centres either way.
         min_visib_fract: an object less visible than this (counting the part beyond the
             image border as hidden), or one making an earlier object so, is re-drawn.
         max_overlap: if set, the RSS 2017 paper's occlusion cap: no two objects'
@@ -77,6 +81,7 @@ class CompositeParams:
     sensor: SensorParams | None = field(default_factory=SensorParams)
     blend: str = "feather"
     sensor_depth: bool = True
+    antialias: bool = False
     min_visib_fract: float = 0.1
     max_overlap: float | None = None
     rejection_budget: int = 20
@@ -185,7 +190,7 @@ def _accepted_objects(
             placements.append(placement)
             states.append(rng.bit_generator.state)
         with stage("render"):
-            candidates = render_objects(scene.intrinsics, placements, renderer, lighting)
+            candidates = render_objects(scene.intrinsics, placements, renderer, lighting, params.antialias)
         reason = None
         for tried, (candidate, state) in enumerate(zip(candidates, states, strict=True), start=1):
             with stage("compose"):

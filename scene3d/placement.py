@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import functools
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import cv2
@@ -28,6 +29,10 @@ POSITIONS = ("area", "pixels")
 """How base centres may be drawn (see PlacementParams.positions)."""
 SUPPORT_CELL_M = 0.01
 """Side of the squares base centres are drawn from by area (see PlacementSpace.supported_cells)."""
+CELL_REACH_M = SUPPORT_CELL_M / np.sqrt(2.0)
+"""How far a cell's points lie from its centre at most (half its diagonal)."""
+MAX_CELL_CHOICES = 256
+"""Cell choices (PlacementSpace.cells_for) kept per placement space and gap."""
 
 
 @dataclass(frozen=True)
@@ -97,6 +102,11 @@ class Placement:
         """The asset's mesh vertices (N, 3) as placed: camera frame, metres."""
         return self.asset.mesh.vertices @ self.pose[:3, :3].T + self.pose[:3, 3]
 
+    @property
+    def hull_vertices_m(self) -> np.ndarray:
+        """The asset's convex-hull vertices (K, 3) as placed (see ObjectAsset.hull_vertices)."""
+        return self.asset.hull_vertices @ self.pose[:3, :3].T + self.pose[:3, 3]
+
 
 def facing_yaw(surface: SupportSurface, base_uv_m: np.ndarray) -> float:
     """Yaw (radians) turning an object's -y side, a sprite's printed face, towards the camera."""
@@ -120,11 +130,26 @@ class _Obstacles:
     tree: cKDTree | None
     heights_m: np.ndarray
 
+    def moved(self, to_uv: Callable[[np.ndarray], np.ndarray]) -> _Obstacles:
+        """The same points in other coordinates of the plane (``to_uv`` maps (N, 2) to them)."""
+        return self if self.tree is None else _Obstacles(cKDTree(to_uv(self.tree.data)), self.heights_m)
+
     def blocks(self, uv_m: np.ndarray, radius_m: float, height_m: float) -> bool:
+        """Whether a point lower than ``height_m`` lies within ``radius_m`` of ``uv_m``."""
         if self.tree is None:
             return False
         near = self.tree.query_ball_point(uv_m, radius_m)
         return bool(near) and bool(np.any(self.heights_m[near] < height_m))
+
+    def lowest_by_cell(self, low_uv_m: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+        """The lowest height (metres; inf for none) of the points in each SUPPORT_CELL_M cell of
+        a grid (rows along v, columns along u) whose first cell starts at ``low_uv_m``."""
+        lowest = np.full(shape, np.inf)
+        if self.tree is not None:
+            cell = np.floor((self.tree.data - low_uv_m) / SUPPORT_CELL_M).astype(np.int64)
+            inside = np.all((cell >= 0) & (cell < [shape[1], shape[0]]), axis=1)
+            np.minimum.at(lowest, (cell[inside, 1], cell[inside, 0]), self.heights_m[inside])
+        return lowest
 
 
 def _obstacles(points_m: np.ndarray, surface: SupportSurface, clearance_m: float) -> _Obstacles:
@@ -140,12 +165,44 @@ def _tree(uv_m: np.ndarray) -> cKDTree | None:
 
 
 @dataclass(frozen=True, eq=False)
+class _SupportCells:
+    """The cells base centres are drawn from by area (see PlacementSpace.supported_cells).
+
+    Attributes:
+        centres_uv_m: (K, 2) cell centres, in their plane's first surface's coordinates.
+        owners: (K,) that surface's index.
+        clearances_m: (K,) how far support reaches around each cell's centre.
+        see_through_m: (K,) the distance from each cell's centre to the nearest point where
+            the camera sees through the plane (inf for none).
+        grid_rc: (K, 2) each cell's row (along v) and column (along u) in its plane's grid.
+        near_outline: (K,) whether any point of the cell may lie on the plane's visible
+            outline (its centre within CELL_REACH_M of it).
+        lowest_obstacle_m: per plane (by its first surface's index), the lowest obstacle in
+            each cell of its grid (see _Obstacles.lowest_by_cell).
+    """
+
+    centres_uv_m: np.ndarray
+    owners: np.ndarray
+    clearances_m: np.ndarray
+    see_through_m: np.ndarray
+    grid_rc: np.ndarray
+    near_outline: np.ndarray
+    lowest_obstacle_m: dict[int, np.ndarray]
+
+
+@dataclass(frozen=True, eq=False)
 class _PlaneEvidence:
     """What the depth shows about one plane: where it is seen through, and where it is hidden
     behind something standing on it (k-d trees over plane coordinates, or None)."""
 
     see_through: cKDTree | None
     hidden: cKDTree | None
+
+    def moved(self, to_uv: Callable[[np.ndarray], np.ndarray]) -> _PlaneEvidence:
+        """The same evidence in other coordinates of the plane (``to_uv`` maps (N, 2) to them)."""
+        return _PlaneEvidence(
+            *(None if t is None else cKDTree(to_uv(t.data)) for t in (self.see_through, self.hidden))
+        )
 
 
 def _plane_evidence(
@@ -159,12 +216,16 @@ def _plane_evidence(
     to go on there no farther than the hull of what is seen of it."""
     with np.errstate(divide="ignore"):
         crossing_z = -surface.offset_m / (rays @ surface.normal)  # <= 0: never, or behind the camera
-    crossing_uv = surface.to_plane_uv(rays * np.where(crossing_z > 0, crossing_z, 0.0)[:, None])
-    near = _inside(hull.buffer(0.5), crossing_uv, crossing_z > 0)
-    tolerance = reading_tolerance_m(np.where(near, crossing_z, 0.0), clearance_m)
-    beyond = near & (points_m[:, 2] > crossing_z + tolerance)
-    above = near & (surface.height_m(points_m) > clearance_m) & (points_m[:, 2] < crossing_z)
-    hidden = _inside(hull, crossing_uv, _inside(hull, surface.to_plane_uv(points_m), above))
+    ahead = np.flatnonzero(crossing_z > 0)
+    crossing_uv = surface.to_plane_uv(rays[ahead] * crossing_z[ahead, None])
+    near = _inside(hull.buffer(0.5), crossing_uv, np.ones(len(ahead), bool))
+    kept = ahead[near]
+    crossing_uv, crossing_z, points_m = crossing_uv[near], crossing_z[kept], points_m[kept]
+    beyond = points_m[:, 2] > crossing_z + reading_tolerance_m(crossing_z, clearance_m)
+    above = np.flatnonzero((surface.height_m(points_m) > clearance_m) & (points_m[:, 2] < crossing_z))
+    foot_inside = np.zeros(len(points_m), bool)
+    foot_inside[above] = _inside(hull, surface.to_plane_uv(points_m[above]), np.ones(len(above), bool))
+    hidden = _inside(hull, crossing_uv, foot_inside)
     return _PlaneEvidence(_tree(crossing_uv[beyond]), _tree(crossing_uv[hidden]))
 
 
@@ -226,15 +287,16 @@ class PlacementSpace:
         orders = [np.argsort(uv[:, 0], kind="stable") for uv in self.pixel_uv_m]
         return tuple((order, uv[order, 0]) for order, uv in zip(orders, self.pixel_uv_m, strict=True))
 
-    def supported_cells(self, gap_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Where a base centre can be supported, for drawing positions by area: the centres
-        (K, 2) of the SUPPORT_CELL_M squares tiling each plane's hull whose centre is supported
-        (see support; ``gap_m`` as there), the plane's first surface index (K,) for each, and
-        each one's clearance (K,): about how far (metres) support reaches around its centre (a
-        distance transform of the cells), and no farther than the nearest point where the camera
-        sees through the plane. Computed once per gap."""
+    def supported_cells(self, gap_m: float) -> _SupportCells:
+        """Where a base centre can be supported, for drawing positions by area: the
+        SUPPORT_CELL_M squares tiling each plane's hull whose centre is supported (see support;
+        ``gap_m`` as there), each with its clearance: about how far (metres) support reaches
+        around its centre (a distance transform of the cells), and its distance to the nearest
+        point where the camera sees through the plane. Computed once per gap."""
         if gap_m not in self._cells:
             centres, owners, clearances = [np.zeros((0, 2))], [np.zeros(0, int)], [np.zeros(0)]
+            grid_rc, near_outline, seen_past = [np.zeros((0, 2), int)], [np.zeros(0, bool)], [np.zeros(0)]
+            lowest: dict[int, np.ndarray] = {}
             for index, (hull, group) in enumerate(zip(self.hull, self.same_plane, strict=True)):
                 if group[0] != index or hull.is_empty:
                     continue
@@ -248,23 +310,70 @@ class PlacementSpace:
                 supported[supported] = self._support_of(index, grid[supported], gap_m)[1]
                 cells = np.pad(supported.reshape(len(v), len(u)), 1).astype(np.uint8)
                 distance = cv2.distanceTransform(cells, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)[1:-1, 1:-1]
-                clearance = (distance.ravel()[supported] - 0.5) * SUPPORT_CELL_M
+                clearances.append((distance.ravel()[supported] - 0.5) * SUPPORT_CELL_M)
                 see_through = self.evidence[index].see_through
-                if see_through is not None and supported.any():
-                    clearance = np.minimum(clearance, see_through.query(grid[supported])[0])
+                seen_past.append(
+                    see_through.query(grid[supported])[0]
+                    if see_through is not None and supported.any()
+                    else np.full(int(supported.sum()), np.inf)
+                )
                 centres.append(grid[supported])
                 owners.append(np.full(int(supported.sum()), index))
-                clearances.append(clearance)
-            self._cells[gap_m] = (np.concatenate(centres), np.concatenate(owners), np.concatenate(clearances))
+                grid_rc.append(np.stack(np.divmod(np.flatnonzero(supported), len(u)), axis=1))
+                lowest[index] = self.obstacles[index].lowest_by_cell(low, (len(v), len(u)))
+                near_outline.append(
+                    shapely.dwithin(self.outline[index], shapely.points(grid[supported]), CELL_REACH_M)
+                )
+            self._cells[gap_m] = _SupportCells(
+                np.concatenate(centres),
+                np.concatenate(owners),
+                np.concatenate(clearances),
+                np.concatenate(seen_past),
+                np.concatenate(grid_rc),
+                np.concatenate(near_outline),
+                lowest,
+            )
         return self._cells[gap_m]
 
-    def cells_for(self, gap_m: float, reach_m: float) -> np.ndarray:
+    def cells_for(self, gap_m: float, reach_m: float, top_m: float) -> np.ndarray:
         """Indices into supported_cells(gap_m) of the cells a footprint of radius ``reach_m``
-        may fit around (clearance within one cell of it: the support check decides)."""
-        return np.flatnonzero(self.supported_cells(gap_m)[2] >= reach_m - SUPPORT_CELL_M)
+        may fit around (clearance within one cell of it: the support check decides), where the
+        plane is seen through nowhere within ``reach_m - CELL_REACH_M`` of the centre (so
+        within ``reach_m`` of every point of the cell), and that obstacles do not block
+        wholly: an obstacle lower than ``top_m`` (any obstacle, where no
+        point of the cell is on the visible outline, so that support there is hidden; see
+        place_asset) in a cell whose centre lies within ``reach_m - sqrt(2) * SUPPORT_CELL_M``
+        of the cell's centre is within ``reach_m`` of every point of the cell. Kept for the
+        last MAX_CELL_CHOICES (reach, top) pairs."""
+        key = (gap_m, reach_m, top_m)
+        if key not in self._choices:
+            cells = self.supported_cells(gap_m)
+            usable = (cells.clearances_m >= reach_m - SUPPORT_CELL_M) & (
+                cells.see_through_m >= reach_m - CELL_REACH_M
+            )
+            radius = reach_m / SUPPORT_CELL_M - np.sqrt(2.0)  # in cells
+            if radius >= 0:
+                steps = np.arange(-int(radius), int(radius) + 1)
+                disc = (steps[:, None] ** 2 + steps[None, :] ** 2 <= radius**2).astype(np.uint8)
+                for plane, lowest in cells.lowest_obstacle_m.items():
+                    mine = np.flatnonzero(cells.owners == plane)
+                    rows, cols = cells.grid_rc[mine, 0], cells.grid_rc[mine, 1]
+                    below_top, any_height = (
+                        cv2.dilate((lowest < height).astype(np.uint8), disc).astype(bool)[rows, cols]
+                        for height in (top_m, np.inf)
+                    )
+                    usable[mine] &= ~np.where(cells.near_outline[mine], below_top, any_height)
+            if len(self._choices) >= MAX_CELL_CHOICES:
+                self._choices.clear()
+            self._choices[key] = np.flatnonzero(usable)
+        return self._choices[key]
 
     @functools.cached_property
-    def _cells(self) -> dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    def _cells(self) -> dict[float, _SupportCells]:
+        return {}
+
+    @functools.cached_property
+    def _choices(self) -> dict[tuple[float, float, float], np.ndarray]:
         return {}
 
     def _support_of(self, index: int, points_uv_m: np.ndarray, gap_m: float) -> tuple[np.ndarray, np.ndarray]:
@@ -316,19 +425,32 @@ def placement_space(
     outlines: list[shapely.Geometry] = []
     hulls: list[Polygon] = []
     evidence: list[_PlaneEvidence] = []
+    obstacles: list[_Obstacles] = []
     for index, surface in enumerate(surfaces):
         outline = shapely.union_all([_outline_on(surface, surfaces[j]) for j in groups[index]])
         shapely.prepare(outline)
         outlines.append(outline)
         hulls.append(outline.convex_hull)
         shapely.prepare(hulls[-1])
-        evidence.append(_plane_evidence(rays, points, surface, hulls[-1], clearance_m))
+        first = groups[index][0]
+        if first == index:
+            evidence.append(_plane_evidence(rays, points, surface, hulls[-1], clearance_m))
+            obstacles.append(_obstacles(points, surface, clearance_m))
+        else:  # the plane's first surface has it: only the plane coordinates differ
+
+            def to_uv(
+                uv: np.ndarray, source: SupportSurface = surfaces[first], target: SupportSurface = surface
+            ) -> np.ndarray:
+                return target.to_plane_uv(source.from_plane_uv(uv))
+
+            evidence.append(evidence[first].moved(to_uv))
+            obstacles.append(obstacles[first].moved(to_uv))
     return PlacementSpace(
         tuple(surfaces),
         float(np.sqrt(scene.intrinsics.fx * scene.intrinsics.fy)),
         tuple(pixel_indices),
         tuple(pixel_uv),
-        tuple(_obstacles(points, s, clearance_m) for s in surfaces),
+        tuple(obstacles),
         groups,
         tuple(outlines),
         tuple(hulls),
@@ -349,9 +471,10 @@ def _draw_position(
         return index, space.pixel_uv_m[index][draw - offsets[index]]
     if cells is None or len(cells) == 0:
         return None
-    centres, owners, _ = space.supported_cells(params.hidden_support_gap_m)
+    supported = space.supported_cells(params.hidden_support_gap_m)
     cell = int(cells[rng.integers(len(cells))])
-    return int(owners[cell]), centres[cell] + rng.uniform(-SUPPORT_CELL_M / 2, SUPPORT_CELL_M / 2, 2)
+    offset = rng.uniform(-SUPPORT_CELL_M / 2, SUPPORT_CELL_M / 2, 2)
+    return int(supported.owners[cell]), supported.centres_uv_m[cell] + offset
 
 
 def _unit_disc_pattern() -> np.ndarray:
@@ -423,9 +546,12 @@ def place_asset(
     rest = choose_rest(asset, rng, params.upright_probability)
     size_m = max(rest.height_m, 2.0 * rest.footprint_radius_m)
     cells = None
-    if params.positions == "area":
+    if params.positions == "area":  # the smallest footprint and top any view may stand with
         smallest = min([rest.footprint_radius_m, *(view.asset.footprint_radius_m for view in asset.views)])
-        cells = space.cells_for(params.hidden_support_gap_m, smallest + params.margin_m)
+        lowest = min([rest.height_m, *(view.asset.height_m for view in asset.views)])
+        cells = space.cells_for(
+            params.hidden_support_gap_m, smallest + params.margin_m, lowest + params.margin_m
+        )
     for _ in range(params.attempts_per_object):
         drawn = _draw_position(space, rng, params, cells)
         if drawn is None:

@@ -23,14 +23,16 @@ from scene3d.placement import Placement
 OPENCV_TO_OPENGL = np.diag([1.0, -1.0, -1.0, 1.0])
 """Right-multiplying a camera pose by this turns an OpenCV camera into an OpenGL one."""
 
-PYRENDER_PRINCIPAL_SHIFT_PX = (0.5 - 0.125, 0.5 + 0.375)
-"""Added to (cx, cy) for pyrender so that its depth is sampled at OpenCV pixel centres.
+PYRENDER_PRINCIPAL_SHIFT_PX = {False: (0.5, 0.5), True: (0.5 - 0.125, 0.5 + 0.375)}
+"""Added to (cx, cy) for pyrender so that its depth is sampled at OpenCV pixel centres, without
+and with anti-aliasing.
 
-+0.5: pyrender puts pixel centres at half-integers, OpenCV at integers. Then pyrender
-resolves its 4x multisampled depth from one sample, which Mesa places 0.125 px left
-of and 0.375 px above the centre; shifting by that much makes depth and masks exact
-at pixel centres (measured: 0.01 mm median on a 50-degree slanted plane, against
-0.6-2 mm without). The anti-aliased colour moves by the same fraction of a pixel.
++0.5: pyrender puts pixel centres at half-integers, OpenCV at integers. A single-sampled
+framebuffer then samples each pixel at its centre. A 4x multisampled one is resolved for depth
+from one sample, which Mesa places 0.125 px left of and 0.375 px above the centre; shifting by
+that much more makes depth and masks exact at pixel centres there too (measured: 0.01 mm median
+on a 50-degree slanted plane, against 0.6-2 mm without). The anti-aliased colour moves by the
+same fraction of a pixel.
 """
 
 
@@ -52,7 +54,7 @@ class ObjectRender:
 
     Attributes:
         rgb: float32 (H, W, 3) in [0, 1], straight (not premultiplied) colour.
-        alpha: float32 (H, W) anti-aliased coverage in [0, 1].
+        alpha: float32 (H, W) coverage in [0, 1] (anti-aliased, or 0/1 per pixel centre).
         depth_m: float32 (H, W) z-depth in metres, 0 where the object is absent.
     """
 
@@ -83,13 +85,22 @@ RenderJob = tuple[Intrinsics, ObjectAsset, np.ndarray]
 
 
 class Renderer(Protocol):
-    """Renders objects, each alone, seen by pinhole cameras."""
+    """Renders objects, each alone, seen by pinhole cameras. Depth and masks are those at pixel
+    centres; ``antialias`` asks for colour and coverage (alpha) anti-aliased over each pixel
+    rather than taken at its centre."""
 
     def render(
-        self, intrinsics: Intrinsics, asset: ObjectAsset, pose: np.ndarray, lighting: Lighting
+        self,
+        intrinsics: Intrinsics,
+        asset: ObjectAsset,
+        pose: np.ndarray,
+        lighting: Lighting,
+        antialias: bool = False,
     ) -> ObjectRender: ...
 
-    def render_batch(self, jobs: list[RenderJob], lighting: Lighting) -> list[ObjectRender]:
+    def render_batch(
+        self, jobs: list[RenderJob], lighting: Lighting, antialias: bool = False
+    ) -> list[ObjectRender]:
         """Each job rendered alone, as ``render`` would; a backend may share work between them."""
         ...
 
@@ -135,9 +146,11 @@ class PyrenderRenderer:
     One instance per process: the GL context, one pyrender scene and every mesh uploaded so
     far are kept. A batch of objects is drawn in one pass: each on its own canvas, the canvases
     side by side in one framebuffer (each canvas its own viewport and projection, so a canvas
-    holds exactly what rendering it alone would), then resolved and read back once. Colour is
-    4x multisampled (anti-aliased alpha); depth and the silhouette come from one sample per
-    pixel, aligned to the pixel centre (see ``PYRENDER_PRINCIPAL_SHIFT_PX``).
+    holds exactly what rendering it alone would), then read back once. Colour, depth and the
+    silhouette are those at each pixel's centre (see ``PYRENDER_PRINCIPAL_SHIFT_PX``); with
+    ``antialias``, colour and alpha are 4x multisampled, which costs Mesa's software renderer
+    (llvmpipe) about three times the drawing time, and depth and silhouette still come from
+    one sample per pixel, aligned to its centre.
     """
 
     def __init__(self) -> None:
@@ -181,12 +194,19 @@ class PyrenderRenderer:
         return renderer
 
     def render(
-        self, intrinsics: Intrinsics, asset: ObjectAsset, pose: np.ndarray, lighting: Lighting
+        self,
+        intrinsics: Intrinsics,
+        asset: ObjectAsset,
+        pose: np.ndarray,
+        lighting: Lighting,
+        antialias: bool = False,
     ) -> ObjectRender:
         """Render ``asset`` at camera-from-object ``pose`` (4x4, metres, OpenCV frame)."""
-        return self.render_batch([(intrinsics, asset, pose)], lighting)[0]
+        return self.render_batch([(intrinsics, asset, pose)], lighting, antialias)[0]
 
-    def render_batch(self, jobs: list[RenderJob], lighting: Lighting) -> list[ObjectRender]:
+    def render_batch(
+        self, jobs: list[RenderJob], lighting: Lighting, antialias: bool = False
+    ) -> list[ObjectRender]:
         """Each job rendered alone on its own canvas, in as few passes as MAX_PASS_WIDTH_PX allows."""
         self._scene.ambient_light = np.full(3, lighting.ambient)
         self._key_light.light.intensity = lighting.key_intensity
@@ -194,11 +214,12 @@ class PyrenderRenderer:
         self._head_light.light.intensity = lighting.head_intensity
         renders: list[ObjectRender] = []
         for group in pass_groups([k.width for k, _, _ in jobs]):
-            renders += self._render_pass([jobs[i] for i in group])
+            renders += self._render_pass([jobs[i] for i in group], antialias)
         return renders
 
-    def _render_pass(self, jobs: list[RenderJob]) -> list[ObjectRender]:
-        """The jobs' canvases left to right along the bottom of the framebuffer, drawn, resolved
+    def _render_pass(self, jobs: list[RenderJob], antialias: bool) -> list[ObjectRender]:
+        """The jobs' canvases left to right along the bottom of the framebuffer, drawn (into the
+        multisampled framebuffer if ``antialias``, else straight into the single-sampled one)
         and read back once (only the region they cover is cleared and read)."""
         from OpenGL import GL
         from pyrender.constants import ProgramFlags, RenderFlags
@@ -212,7 +233,7 @@ class PyrenderRenderer:
             renderer._update_context(self._scene, flags)
             self._context_stale = False
         renderer._configure_main_framebuffer()
-        GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, renderer._main_fb_ms)
+        GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, renderer._main_fb_ms if antialias else renderer._main_fb)
         GL.glEnable(GL.GL_DEPTH_TEST)
         GL.glDepthMask(GL.GL_TRUE)
         GL.glDepthFunc(GL.GL_LESS)
@@ -222,9 +243,9 @@ class PyrenderRenderer:
         GL.glScissor(0, 0, width, height)
         GL.glClear(GL.GL_COLOR_BUFFER_BIT | GL.GL_DEPTH_BUFFER_BIT)
         GL.glDisable(GL.GL_SCISSOR_TEST)
-        GL.glEnable(GL.GL_MULTISAMPLE)
+        (GL.glEnable if antialias else GL.glDisable)(GL.GL_MULTISAMPLE)
         view = np.linalg.inv(OPENCV_TO_OPENGL)
-        shift_u, shift_v = PYRENDER_PRINCIPAL_SHIFT_PX
+        shift_u, shift_v = PYRENDER_PRINCIPAL_SHIFT_PX[antialias]
         camera = self._camera
         program = None
         lit: set[int] = set()  # programs given this pass's view and lights (uniforms persist)
@@ -245,7 +266,7 @@ class PyrenderRenderer:
                 renderer._reset_active_textures()
         if program is not None:
             program._unbind()
-        colour, depth = self._read_back(renderer, width, height)
+        colour, depth = self._read_back(renderer, width, height, antialias)
         return [
             _object_render(
                 colour[-k.height :, left : left + k.width], depth[-k.height :, left : left + k.width]
@@ -253,16 +274,17 @@ class PyrenderRenderer:
             for (k, _, _), left in zip(jobs, lefts, strict=False)
         ]
 
-    def _read_back(self, renderer, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
-        """The framebuffer's bottom-left ``width`` x ``height`` pixels, resolved, top row first:
-        premultiplied RGBA uint8 (height, width, 4) and z-depth float32 (height, width) in
-        metres, 0 where nothing was drawn."""
+    def _read_back(self, renderer, width: int, height: int, resolve: bool) -> tuple[np.ndarray, np.ndarray]:
+        """The framebuffer's bottom-left ``width`` x ``height`` pixels (first resolved from the
+        multisampled one if ``resolve``), top row first: premultiplied RGBA uint8 (height,
+        width, 4) and z-depth float32 (height, width) in metres, 0 where nothing was drawn."""
         from OpenGL import GL
 
-        GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, renderer._main_fb_ms)
-        GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, renderer._main_fb)
-        GL.glBlitFramebuffer(0, 0, width, height, 0, 0, width, height, GL.GL_COLOR_BUFFER_BIT, GL.GL_NEAREST)
-        GL.glBlitFramebuffer(0, 0, width, height, 0, 0, width, height, GL.GL_DEPTH_BUFFER_BIT, GL.GL_NEAREST)
+        if resolve:
+            GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, renderer._main_fb_ms)
+            GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, renderer._main_fb)
+            for buffer in (GL.GL_COLOR_BUFFER_BIT, GL.GL_DEPTH_BUFFER_BIT):
+                GL.glBlitFramebuffer(0, 0, width, height, 0, 0, width, height, buffer, GL.GL_NEAREST)
         GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, renderer._main_fb)
         window = np.frombuffer(
             GL.glReadPixels(0, 0, width, height, GL.GL_DEPTH_COMPONENT, GL.GL_FLOAT), np.float32
@@ -334,19 +356,25 @@ class RenderedObject:
 
 
 def render_window(intrinsics: Intrinsics, placement: Placement) -> tuple[int, int, int, int]:
-    """The canvas (x0, y0, width, height) a placement is rendered on (see canvas_window)."""
-    return canvas_window(intrinsics, placement.vertices_m)
+    """The canvas (x0, y0, width, height) a placement is rendered on (see canvas_window): that of
+    its convex hull's vertices, the same as all its vertices' when the hull is in front of the
+    camera (a projection's extremes are hull vertices there)."""
+    hull = placement.hull_vertices_m
+    return canvas_window(intrinsics, hull if np.all(hull[:, 2] > 1e-3) else placement.vertices_m)
 
 
 def render_objects(
-    intrinsics: Intrinsics, placements: list[Placement], renderer: Renderer, lighting: Lighting
+    intrinsics: Intrinsics,
+    placements: list[Placement],
+    renderer: Renderer,
+    lighting: Lighting,
+    antialias: bool = False,
 ) -> list[RenderedObject]:
     """Each placement rendered alone on a canvas around its projection (see render_window),
     all in one batch."""
     windows = [render_window(intrinsics, p) for p in placements]
-    renders = renderer.render_batch(
-        [(intrinsics.window(*w), p.asset, p.pose) for w, p in zip(windows, placements, strict=True)], lighting
-    )
+    jobs = [(intrinsics.window(*w), p.asset, p.pose) for w, p in zip(windows, placements, strict=True)]
+    renders = renderer.render_batch(jobs, lighting, antialias)
     return [
         _rendered_object(intrinsics, p, w, r) for p, w, r in zip(placements, windows, renders, strict=True)
     ]

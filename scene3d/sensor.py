@@ -240,10 +240,11 @@ def _projector_shadow(depth_m: np.ndarray, mine: np.ndarray, fx: float, sensor: 
     ``fx * baseline * (1 / z_object - 1 / z_background)`` (1-8 px)."""
     shadow = np.zeros(mine.shape, bool)
     left_edge = mine[:, 1:] & ~mine[:, :-1] & (depth_m[:, :-1] - depth_m[:, 1:] > DISCONTINUITY_M)
-    rows, cols = np.nonzero(left_edge)
-    for row, col in zip(rows, cols, strict=True):
-        near, far = float(depth_m[row, col + 1]), float(depth_m[row, col])
-        width = int(np.clip(round(fx * sensor.baseline_m * (1.0 / near - 1.0 / far)), 1, 8))
-        span = slice(max(col + 1 - width, 0), col + 1)
-        shadow[row, span] |= ~mine[row, span]
+    rows, cols = np.nonzero(left_edge)  # the background pixel left of each object's left edge
+    near, far = depth_m[rows, cols + 1].astype(np.float64), depth_m[rows, cols].astype(np.float64)
+    widths = np.clip(np.round(fx * sensor.baseline_m * (1.0 / near - 1.0 / far)), 1, 8)
+    for step in range(8):  # the band: that pixel and up to 7 more to its left
+        reach = (step < widths) & (cols >= step)
+        band_rows, band_cols = rows[reach], cols[reach] - step
+        shadow[band_rows, band_cols] |= ~mine[band_rows, band_cols]
     return shadow

@@ -64,7 +64,7 @@ from scene3d.geometry import (
 from scene3d.objects import ObjectAsset
 from scene3d.pipeline import CompositeParams, ScenePreparation, compose_objects, visible_instance_map
 from scene3d.placement import Placement, choose_rest, cylinders_meet, disc_points, upright_pose
-from scene3d.render import Lighting, RenderedObject, Renderer, render_objects
+from scene3d.render import Lighting, Renderer, render_objects
 from scene3d.scene import Scene
 from scene3d.sensor import DepthSensor, measure_depth_sensor, reading_tolerance_m
 
@@ -462,7 +462,7 @@ def world_shadow_light(
     points = _to_world(world_from_camera, rays * scene.depth_m[..., None].astype(np.float64))
     for item in objects:
         surface = targets[item.surface_index]
-        vertices = _to_world(item.world_from_object, item.asset.mesh.vertices)
+        vertices = _to_world(item.world_from_object, item.asset.hull_vertices)
         uv = surface.to_plane_uv(vertices).astype(np.float32)
         outline = footprint_outline(cv2.convexHull(uv))
         falloff = params.falloff_m(item.footprint_radius_m)
@@ -496,12 +496,6 @@ class SequenceLook:
     measured_on: tuple[int, ...] = field(default_factory=tuple)
 
 
-def _rendered(
-    scene: Scene, placements: list[Placement], renderer: Renderer, lighting: Lighting
-) -> list[RenderedObject]:
-    return render_objects(scene.intrinsics, placements, renderer, lighting)
-
-
 def sequence_look(
     sequence: Sequence,
     world: SequenceWorld,
@@ -519,7 +513,13 @@ def sequence_look(
         scene = sequence.frames[i].load()
         camera_from_world = np.linalg.inv(sequence.poses[i])
         lighting = _lighting(world, sequence.poses[i], params)
-        rendered = _rendered(scene, frame_placements(objects, camera_from_world), renderer, lighting)
+        rendered = render_objects(
+            scene.intrinsics,
+            frame_placements(objects, camera_from_world),
+            renderer,
+            lighting,
+            params.antialias,
+        )
         instances = visible_instance_map(occlusion_reference(scene.depth_m, params.occlusion), rendered)
         measured = colour_gains(scene.rgb, [r.layer for r in rendered], instances, params.colour_match)
         for index in range(len(objects)):
@@ -564,7 +564,9 @@ def frame_composite(
     pose = sequence.poses[index]
     camera_from_world = np.linalg.inv(pose)
     lighting = _lighting(world, pose, params)
-    rendered = _rendered(scene, frame_placements(objects, camera_from_world), renderer, lighting)
+    rendered = render_objects(
+        scene.intrinsics, frame_placements(objects, camera_from_world), renderer, lighting, params.antialias
+    )
     prepared = ScenePreparation(
         None, occlusion_reference(scene.depth_m, params.occlusion), look.sensor, look.depth_sensor
     )

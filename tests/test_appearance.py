@@ -167,7 +167,7 @@ def test_a_contact_shadow_crosses_onto_other_pieces_of_the_same_plane() -> None:
     angles = np.linspace(0, 2 * np.pi, 32, endpoint=False)
     ring = np.stack([0.27 + 0.03 * np.cos(angles), 0.2 + 0.03 * np.sin(angles), np.zeros(32)], axis=1)
     standing = SimpleNamespace(
-        placement=SimpleNamespace(vertices_m=ring, surface_index=0, footprint_radius_m=0.03)
+        placement=SimpleNamespace(hull_vertices_m=ring, surface_index=0, footprint_radius_m=0.03)
     )
     background = np.full((*shape, 3), 200, np.uint8)
     shadowed = contact_shadowed(background, space, [standing.placement], ShadowParams(strength=0.5))

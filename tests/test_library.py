@@ -161,7 +161,10 @@ def test_cereal_box_front_print_is_upright_and_not_mirrored(renderer) -> None:
     front = out.rgb[top:bottom, left:right]
     yellow = (front[..., 0] > 0.4) & (front[..., 1] > 0.4) & (front[..., 2] < 0.15)
     _, yellow_cols = np.nonzero(yellow[: len(front) // 2])
-    assert yellow_cols.mean() > 0.6 * front.shape[1]  # the NEW! starburst sits on the right
+    # the NEW! starburst sits on the right: the densest eighth of the yellow print (the box has
+    # yellow lettering across it too) is in the right half
+    counts, _ = np.histogram(yellow_cols, bins=8, range=(0, front.shape[1]))
+    assert np.argmax(counts) >= 4 and counts[4:].sum() > 1.5 * counts[:4].sum()
 
 
 def test_mug_handle_is_on_the_right_seen_from_the_front(renderer, library) -> None:

@@ -13,7 +13,16 @@ from scene3d.geometry import analyse_scene
 from scene3d.library import cereal_box, soda_can
 from scene3d.objects import ObjectAsset, sprite_asset
 from scene3d.pipeline import CompositeParams, make_composite
-from scene3d.placement import Placement, PlacementParams, place_asset, placement_space, upright_pose
+from scene3d.placement import (
+    CELL_REACH_M,
+    SUPPORT_CELL_M,
+    Placement,
+    PlacementParams,
+    disc_points,
+    place_asset,
+    placement_space,
+    upright_pose,
+)
 from scene3d.scene import Scene
 from scene3d.synth.raycast import box, raycast
 
@@ -80,6 +89,42 @@ def test_cans_stand_on_the_table_or_the_crate_never_through_it(seed: int) -> Non
         assert on_crate or not footprint.intersects(crate)
         heights.append(round(lowest, 2))
     assert heights.count(0.75) >= 10
+
+
+def test_cells_left_out_for_obstacles_hold_no_free_spot() -> None:
+    """Drawing by area leaves out a cell for an obstacle only where an obstacle blocks the
+    footprint from every point of the cell (its corners and random points tried; over hidden
+    support any obstacle blocks, see place_asset), and it does leave out the cells around and
+    under the crate."""
+    scene = room_with_crate()
+    space = placement_space(scene, analyse_scene(scene).targets)
+    params, can = PlacementParams(), soda_can()
+    reach, top = can.footprint_radius_m + params.margin_m, can.height_m + params.margin_m
+    gap = params.hidden_support_gap_m
+    cells = space.supported_cells(gap)
+    roomy = np.flatnonzero(
+        (cells.clearances_m >= reach - SUPPORT_CELL_M) & (cells.see_through_m >= reach - CELL_REACH_M)
+    )
+    left_out = np.setdiff1d(roomy, space.cells_for(gap, reach, top))
+    assert len(left_out) > 500
+    half = 0.4999 * SUPPORT_CELL_M
+    corners = [(-half, -half), (half, -half), (-half, half), (half, half)]
+    rng = np.random.default_rng(0)
+    for cell in left_out:
+        owner = cells.owners[cell]
+        for offset in [*corners, *rng.uniform(-half, half, (4, 2))]:
+            uv = cells.centres_uv_m[cell] + np.asarray(offset)
+            seen = space.support(owner, disc_points(uv, reach), gap) == "seen"
+            assert space.obstacles[owner].blocks(uv, reach, top if seen else np.inf)
+    # nor is a cell left out for being seen through unless every point of it is
+    seen_past = np.flatnonzero(cells.see_through_m < reach - CELL_REACH_M)
+    assert len(seen_past) > 0
+    for cell in seen_past:
+        for offset in corners:
+            uv = cells.centres_uv_m[cell] + np.asarray(offset)
+            assert space.seen_through(cells.owners[cell], uv, reach)
+    # a taller object is blocked by more: no cell it may use is one the can may not
+    assert set(space.cells_for(gap, reach, top + 0.5)) <= set(space.cells_for(gap, reach, top))
 
 
 def test_a_full_table_runs_out_of_free_spots() -> None:

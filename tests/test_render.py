@@ -21,12 +21,13 @@ ANGLED_PLANE = ObjectAsset.from_mesh(
 )
 
 
+@pytest.mark.parametrize("antialias", [False, True])
 @pytest.mark.parametrize("axis", [(1, 0, 0), (0, 1, 0)])
-def test_depth_matches_ray_casting_at_pixel_centres(renderer, axis) -> None:
+def test_depth_matches_ray_casting_at_pixel_centres(renderer, axis, antialias) -> None:
     # a plane slanted along v, then along u: a sub-pixel shift shows up as depth error
     pose = trimesh.transformations.rotation_matrix(np.radians(50), axis)
     pose[:3, 3] = [0.0, 0.0, 1.5]
-    out = renderer.render(NYU, ANGLED_PLANE, pose, Lighting())
+    out = renderer.render(NYU, ANGLED_PLANE, pose, Lighting(), antialias)
     mesh = ANGLED_PLANE.mesh.copy()
     mesh.apply_transform(pose)
     truth = raycast(NYU, [mesh]).depth_m
@@ -38,10 +39,11 @@ def test_depth_matches_ray_casting_at_pixel_centres(renderer, axis) -> None:
     assert np.percentile(errors, 99) < 3e-4
 
 
-def test_can_silhouette_matches_ray_casting(renderer) -> None:
+@pytest.mark.parametrize("antialias", [False, True])
+def test_can_silhouette_matches_ray_casting(renderer, antialias) -> None:
     can = soda_can()
     pose = upright_at((0.05, 0.2, 0.8))
-    out = renderer.render(NYU, can, pose, Lighting())
+    out = renderer.render(NYU, can, pose, Lighting(), antialias)
     mesh = can.mesh.copy()
     mesh.apply_transform(pose)
     truth = raycast(NYU, [mesh]).depth_m > 0
@@ -49,10 +51,16 @@ def test_can_silhouette_matches_ray_casting(renderer) -> None:
     assert iou > 0.995
 
 
-def test_colour_is_straight_alpha_and_lit(renderer) -> None:
-    out = renderer.render(NYU, soda_can(), upright_at((0.0, 0.1, 0.6)), Lighting())
-    assert out.alpha[~out.mask].max() < 1.0
-    assert out.alpha[out.mask].mean() > 0.95
+@pytest.mark.parametrize("antialias", [False, True])
+def test_colour_is_straight_alpha_and_lit(renderer, antialias) -> None:
+    out = renderer.render(NYU, soda_can(), upright_at((0.0, 0.1, 0.6)), Lighting(), antialias)
+    edge = (out.alpha > 0) & (out.alpha < 1)
+    if antialias:  # coverage between 0 and 1 along the outline, on both sides of it
+        assert edge[out.mask].any() and edge[~out.mask].any()
+        assert out.alpha[out.mask].mean() > 0.95
+    else:  # one sample per pixel: the coverage is the mask
+        assert not edge.any()
+        assert np.array_equal(out.alpha == 1, out.mask)
     # the red label renders red at full brightness (white material factor, not pyrender's 0.4 grey)
     label = out.rgb[out.mask & (out.alpha > 0.99)]
     assert label[:, 0].max() > 0.6
@@ -80,7 +88,8 @@ def test_pass_groups_keep_order_and_width() -> None:
     assert all(sum(widths[i] for i in g) <= 300 or len(g) == 1 for g in groups)
 
 
-def test_a_batch_renders_each_object_as_rendering_it_alone(renderer) -> None:
+@pytest.mark.parametrize("antialias", [False, True])
+def test_a_batch_renders_each_object_as_rendering_it_alone(renderer, antialias) -> None:
     """Canvases of different sizes side by side in one pass (the same asset twice, and enough
     width for a second pass) hold what each canvas rendered alone holds: the same silhouette,
     depth within the depth buffer's precision, colour within one level of 255."""
@@ -93,9 +102,9 @@ def test_a_batch_renders_each_object_as_rendering_it_alone(renderer) -> None:
         (NYU.window(-wide // 2, 0, wide, 480), box, upright_at((0.1, 0.15, 1.1))),
         (NYU.window(-wide // 2, 0, wide, 480), box, upright_at((-0.1, 0.15, 1.3))),
     ]
-    batch = renderer.render_batch(jobs, Lighting())
+    batch = renderer.render_batch(jobs, Lighting(), antialias)
     for (k, asset, pose), together in zip(jobs, batch, strict=True):
-        alone = renderer.render_batch([(k, asset, pose)], Lighting())[0]
+        alone = renderer.render_batch([(k, asset, pose)], Lighting(), antialias)[0]
         assert together.depth_m.shape == (k.height, k.width)
         assert together.mask.any()
         assert np.array_equal(together.mask, alone.mask)

@@ -187,7 +187,7 @@ def test_streamed_coco_json_is_the_indented_json_of_its_content(
     assert content["images"] == images
 
 
-@pytest.mark.parametrize("fast", [True, False], ids=["fpng", "opencv"])
+@pytest.mark.parametrize("fast", [True, False], ids=["fpng-isal", "opencv"])
 @given(
     st.sampled_from([(np.uint8, 3), (np.uint8, 4), (np.uint8, 0), (np.uint16, 0), (np.uint16, 3)]),
     st.integers(1, 40),
@@ -197,9 +197,13 @@ def test_streamed_coco_json_is_the_indented_json_of_its_content(
 def test_png_encoding_is_lossless_with_either_encoder(
     fast: bool, kind, height: int, width: int, seed: int
 ) -> None:
-    """encode_png's bytes decode to the very pixels given (RGB/RGBA channel order kept), whether
-    fpng or OpenCV writes them; with fpng, 8-bit colour really is fpng's."""
+    """encode_png's bytes decode to the very pixels given (RGB/RGBA channel order kept), by OpenCV
+    and by Pillow, whether fpng and scene3d's grey writer or OpenCV write them; with the fast
+    encoders, 8-bit colour really is fpng's and grey scene3d's."""
+    import io
+
     import cv2
+    from PIL import Image
 
     from scene3d.io import images
 
@@ -208,16 +212,21 @@ def test_png_encoding_is_lossless_with_either_encoder(
     pixels = (
         np.random.default_rng(seed).integers(0, np.iinfo(dtype).max, size=shape, endpoint=True).astype(dtype)
     )
-    encoder = images.fpng
+    encoder, deflate = images.fpng, images.isal_zlib
     try:
-        images.fpng = encoder if fast else None
+        images.fpng, images.isal_zlib = (encoder, deflate) if fast else (None, None)
         data = images.encode_png(pixels[:, ::-1])  # a strided view, as callers may pass
     finally:
-        images.fpng = encoder
+        images.fpng, images.isal_zlib = encoder, deflate
     decoded = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
     if channels:
         decoded = cv2.cvtColor(decoded, cv2.COLOR_BGR2RGB if channels == 3 else cv2.COLOR_BGRA2RGBA)
     assert decoded.dtype == dtype
     assert np.array_equal(decoded, pixels[:, ::-1])
+    if dtype == np.uint8 or not channels:  # Pillow reads 16-bit colour as 8-bit
+        with Image.open(io.BytesIO(data)) as opened:
+            assert np.array_equal(np.asarray(opened).astype(dtype), pixels[:, ::-1])
     if fast and dtype == np.uint8 and channels:
         assert data == encoder.from_ndarray(np.ascontiguousarray(pixels[:, ::-1]))
+    if fast and not channels:
+        assert data == images.grey_png(np.ascontiguousarray(pixels[:, ::-1]))

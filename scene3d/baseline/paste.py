@@ -139,7 +139,9 @@ def _rendered_view(
     pose = np.linalg.inv(object_from_camera)
     vertices = asset.mesh.vertices @ pose[:3, :3].T + pose[:3, 3]
     x0, y0, width, height = canvas_window(VIEW_CAMERA, vertices)
-    render = renderer.render(VIEW_CAMERA.window(x0, y0, width, height), asset, pose, Lighting())
+    render = renderer.render(
+        VIEW_CAMERA.window(x0, y0, width, height), asset, pose, Lighting(), antialias=True
+    )
     colour = np.clip(np.round(render.rgb * 255.0), 0, 255).astype(np.uint8)
     alpha = np.clip(np.round(render.alpha * 255.0), 0, 255).astype(np.uint8)
     rgba, window = _crop_to_alpha(np.dstack([colour, alpha]))

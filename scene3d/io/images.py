@@ -7,7 +7,9 @@ file that declares (or really has) an enormous size is refused before memory is 
 from __future__ import annotations
 
 import io
+import struct
 import warnings
+import zlib
 from pathlib import Path
 
 import cv2
@@ -16,8 +18,12 @@ from PIL import Image, UnidentifiedImageError
 
 try:
     import fpng
-except ImportError:  # OpenCV writes every PNG then
+except ImportError:  # OpenCV writes colour PNGs then
     fpng = None
+try:
+    from isal import isal_zlib
+except ImportError:  # OpenCV writes grey PNGs then
+    isal_zlib = None
 
 from scene3d.errors import InputError, one_line
 from scene3d.io.files import read_limited
@@ -99,15 +105,49 @@ def encode_png(image: np.ndarray) -> bytes:
     """PNG bytes of a uint8/uint16 image (H, W) or (H, W, C); 3 channels are RGB, 4 RGBA.
 
     8-bit colour is written by fpng (lossless like any PNG; measured about 7x faster than
-    OpenCV on a 640x480 composite, files about 15% larger); grey, 16-bit and, where fpng is not
-    installed, everything else by OpenCV. The pixels decoded are the same either way.
+    OpenCV on a 640x480 composite, files about 15% larger); grey (depth, instance maps, masks)
+    by grey_png (about 2.5x faster than OpenCV on a 640x480 depth map, files about 2% larger);
+    the rest and, where fpng or isal are not installed, everything by OpenCV. The pixels
+    decoded are the same either way.
     """
     colour = image.ndim == 3 and image.shape[2] in (3, 4)
     if fpng is not None and colour and image.dtype == np.uint8:
         return fpng.from_ndarray(np.ascontiguousarray(image))
+    if isal_zlib is not None and image.ndim == 2 and image.dtype in (np.uint8, np.uint16) and image.size:
+        return grey_png(image)
     if colour:
         image = cv2.cvtColor(image, cv2.COLOR_RGB2BGR if image.shape[2] == 3 else cv2.COLOR_RGBA2BGRA)
     ok, buffer = cv2.imencode(".png", image)
     if not ok:
         raise RuntimeError(f"PNG encoding failed for an array of shape {image.shape}")
     return buffer.tobytes()
+
+
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+GREY_PNG_LEVEL = 2
+"""ISA-L's deflate level for grey PNGs (0-3): 2 is within 0.2 ms of 0 and 1 on a 640x480 depth map
+and its files about 12% smaller than 0's."""
+
+
+def _png_chunk(kind: bytes, data: bytes) -> bytes:
+    return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+
+def grey_png(image: np.ndarray) -> bytes:
+    """PNG bytes of a non-empty grey uint8/uint16 image (H, W): every row Sub-filtered (each byte
+    less the one a pixel before it, as the PNG standard defines), deflated by ISA-L (the isal
+    package), in one IDAT chunk."""
+    height, width = image.shape
+    size = image.dtype.itemsize
+    rows = np.ascontiguousarray(image, dtype=f">u{size}").view(np.uint8).reshape(height, width * size)
+    filtered = np.empty((height, width * size + 1), np.uint8)
+    filtered[:, 0] = 1  # the Sub filter
+    filtered[:, 1 : size + 1] = rows[:, :size]
+    np.subtract(rows[:, size:], rows[:, :-size], out=filtered[:, size + 1 :])
+    header = struct.pack(">IIBBBBB", width, height, 8 * size, 0, 0, 0, 0)  # grey, no interlace
+    return (
+        PNG_SIGNATURE
+        + _png_chunk(b"IHDR", header)
+        + _png_chunk(b"IDAT", isal_zlib.compress(filtered.tobytes(), GREY_PNG_LEVEL))
+        + _png_chunk(b"IEND", b"")
+    )

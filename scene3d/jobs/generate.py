@@ -92,6 +92,8 @@ class JobConfig:
         sensor_effects: match the background's blur and noise.
         sensor_depth: read the objects' depth as the scene's depth sensor would (noise,
             quantisation, holes; see scene3d.sensor); annotations stay exact.
+        antialias: anti-alias the objects' colour edges (4x multisampling, about three times the
+            rendering time on a software renderer; see CompositeParams).
         previews: write preview pictures with boxes.
         method: "3d" (the compositor) or a 2D baseline variant such as "SP-BL-SS" (see
             scene3d.baseline.paste; blend, positions and the 3D appearance settings do not apply).
@@ -113,6 +115,7 @@ class JobConfig:
     shadow_strength: float = ShadowParams.strength
     sensor_effects: bool = True
     sensor_depth: bool = CompositeParams.sensor_depth
+    antialias: bool = CompositeParams.antialias
     previews: bool = True
     method: str = "3d"
 
@@ -167,6 +170,7 @@ class JobConfig:
             sensor=SensorParams() if self.sensor_effects else None,
             blend=self.blend,
             sensor_depth=self.sensor_depth,
+            antialias=self.antialias,
             min_visib_fract=self.min_visib_fract,
             max_overlap=self.max_overlap,
         )
