@@ -303,11 +303,13 @@ def contact_shadowed(
     borders)."""
     light = np.ones(background_rgb.shape[0] * background_rgb.shape[1], np.float32)
     for placement in placements:
+        home = space.surfaces[placement.surface_index]
+        uv = home.to_plane_uv(placement.hull_vertices_m).astype(np.float32)
+        outline_m = home.from_plane_uv(footprint_outline(cv2.convexHull(uv)))  # (M, 3) on the plane
         for index in space.same_plane[placement.surface_index]:
-            uv = space.surfaces[index].to_plane_uv(placement.hull_vertices_m).astype(np.float32)
             near, factor = shadow_factors(
                 space.pixel_uv_m[index],
-                footprint_outline(cv2.convexHull(uv)),
+                space.surfaces[index].to_plane_uv(outline_m),
                 params.falloff_m(placement.footprint_radius_m),
                 params.strength,
                 space.pixels_by_u[index],

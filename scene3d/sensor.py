@@ -162,34 +162,33 @@ def measure_depth_sensor(depth_m: np.ndarray, smooth: np.ndarray) -> DepthSensor
     return DepthSensor(noise_scale, constant, growth, edge_holes)
 
 
-def _incidence_deg(depth_m: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
-    """Angle (degrees, (h, w)) between each pixel's view ray and its surface's normal, from the
-    depth (h, w) of a window whose camera is ``intrinsics``; 0 where unknown."""
-    points = intrinsics.backproject(depth_m.astype(np.float64))
-    du = np.gradient(points, axis=1)
-    dv = np.gradient(points, axis=0)
-    normals = np.cross(du, dv)
-    length = np.linalg.norm(normals, axis=-1)
-    rays = intrinsics.pixel_rays()
-    scale = np.maximum(length * np.linalg.norm(rays, axis=-1), 1e-12)
-    cosine = np.abs(np.sum(normals * rays, axis=-1)) / scale
+def _incidence_deg(
+    depth_m: np.ndarray, rows: np.ndarray, cols: np.ndarray, intrinsics: Intrinsics
+) -> np.ndarray:
+    """Angle (degrees, (N,)) between the view ray and the surface's normal at the pixels (rows,
+    cols) of a depth image (h, w) whose camera is ``intrinsics``: the normal is the cross product
+    of the back-projected points' central differences along u and v (one-sided at the image's
+    edges, as numpy.gradient takes them); 0 where it is unknown."""
+    height, width = depth_m.shape
+
+    def points(r: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        z = depth_m[r, c].astype(np.float64)
+        return (c - intrinsics.cx) / intrinsics.fx * z, (r - intrinsics.cy) / intrinsics.fy * z, z
+
+    def difference(before: tuple[np.ndarray, ...], after: tuple[np.ndarray, ...], step: np.ndarray):
+        spacing = np.maximum(step, 1)
+        return [(a - b) / spacing for a, b in zip(after, before, strict=True)]
+
+    left, right = np.maximum(cols - 1, 0), np.minimum(cols + 1, width - 1)
+    up, down = np.maximum(rows - 1, 0), np.minimum(rows + 1, height - 1)
+    ux, uy, uz = difference(points(rows, left), points(rows, right), right - left)
+    vx, vy, vz = difference(points(up, cols), points(down, cols), down - up)
+    nx, ny, nz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+    length = np.sqrt(nx * nx + ny * ny + nz * nz)
+    rx, ry = (cols - intrinsics.cx) / intrinsics.fx, (rows - intrinsics.cy) / intrinsics.fy
+    scale = np.maximum(length * np.sqrt(rx * rx + ry * ry + 1.0), 1e-12)
+    cosine = np.abs(nx * rx + ny * ry + nz) / scale
     return np.where(length > 0, np.degrees(np.arccos(np.clip(cosine, 0.0, 1.0))), 0.0)
-
-
-def _object_incidence_deg(depth_m: np.ndarray, mine: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
-    """:func:`_incidence_deg` (h, w) at the pixels of ``mine`` (h, w) bool, computed on each
-    connected region's own box (2 px beyond it, so the central differences are those of the
-    whole window); 0 elsewhere."""
-    incidence = np.zeros(mine.shape)
-    count, labels, stats, _ = cv2.connectedComponentsWithStats(mine.astype(np.uint8), connectivity=8)
-    height, width = mine.shape
-    for region, (x, y, w, h, _) in enumerate(stats[1:count], start=1):
-        top, bottom, left, right = max(y - 2, 0), min(y + h + 2, height), max(x - 2, 0), min(x + w + 2, width)
-        box = (slice(top, bottom), slice(left, right))
-        camera = intrinsics.window(left, top, right - left, bottom - top)
-        inside = labels[box] == region
-        incidence[box][inside] = _incidence_deg(depth_m[box], camera)[inside]
-    return incidence
 
 
 def simulate_readings(
@@ -219,7 +218,7 @@ def simulate_readings(
     readings = np.round(noisy / step) * step
     camera = intrinsics.window(left, top, right - left, bottom - top)
     grazing = np.clip(
-        (_object_incidence_deg(window, mine, camera)[mine] - sensor.grazing_deg) / 15.0, 0.0, 1.0
+        (_incidence_deg(window, *np.nonzero(mine), camera) - sensor.grazing_deg) / 15.0, 0.0, 1.0
     )
     edge = depth_edges(np.where(mine | (window > 0), window, 0.0))[mine] | _beside_hole(window, mine)
     dropped = (rng.random(z.shape) < grazing) | (edge & (rng.random(z.shape) < sensor.edge_hole_share))

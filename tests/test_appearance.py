@@ -153,7 +153,9 @@ def test_a_contact_shadow_crosses_onto_other_pieces_of_the_same_plane() -> None:
     indices = np.arange(shape[0] * shape[1])
     rows, cols = np.divmod(indices, shape[1])
     uv = np.stack([cols * 0.01, rows * 0.01], axis=1)  # 1 cm per pixel, plane coordinates = (x, y)
-    plane = SimpleNamespace(to_plane_uv=lambda points: points[:, :2])
+    plane = SimpleNamespace(
+        to_plane_uv=lambda points: points[:, :2], from_plane_uv=lambda uv: np.c_[uv, np.zeros(len(uv))]
+    )
     left, right = indices[cols < 30], indices[cols >= 30]  # two pieces of one plane
     space = SimpleNamespace(
         surfaces=(plane, plane),
@@ -174,3 +176,18 @@ def test_a_contact_shadow_crosses_onto_other_pieces_of_the_same_plane() -> None:
     assert shadowed[20, 27, 0] == 100  # under the object, on its own piece
     assert shadowed[20, 31, 0] < 200  # across the border, on the other piece
     assert shadowed[20, 59, 0] == 200  # far away
+    # the other piece with plane coordinates of its own (turned a quarter and moved): the same shadow
+    turn, origin = np.array([[0.0, -1.0], [1.0, 0.0]]), np.array([0.4, -0.1])
+    turned = SimpleNamespace(
+        to_plane_uv=lambda points: (points[:, :2] - origin) @ turn.T,
+        from_plane_uv=lambda uv: np.c_[uv @ turn + origin, np.zeros(len(uv))],
+    )
+    right_uv = (uv[right] - origin) @ turn.T
+    space.surfaces = (plane, turned)
+    space.pixel_uv_m = (uv[left], right_uv)
+    space.pixels_by_u = (
+        space.pixels_by_u[0],
+        (np.argsort(right_uv[:, 0], kind="stable"), np.sort(right_uv[:, 0])),
+    )
+    again = contact_shadowed(background, space, [standing.placement], ShadowParams(strength=0.5))
+    assert np.abs(again.astype(int) - shadowed).max() <= 1

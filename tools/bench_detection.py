@@ -173,8 +173,10 @@ def main() -> None:
                     (out / "synthetic_test" / f"{name}_s{seed}", 1000 + seed, plan.synthetic_test_images)
                 )
             for folder, job_seed, images in sets:
+                # anti-aliased as when the README's result was measured (before 0.3.0 made
+                # single-sampled rendering the default for speed)
                 job = JobConfig(scenes=scenes, assets=plan.objects, images=images, objects_per_image=5,
-                                seed=job_seed, method=method, previews=False)  # fmt: skip
+                                seed=job_seed, method=method, previews=False, antialias=True)  # fmt: skip
                 cached(out, f"{folder.parent.name}_{folder.name}", job.to_json(),
                        lambda j=job, f=folder:
                        generate(j, f, workers=plan.workers, overwrite=True, data=data))  # fmt: skip

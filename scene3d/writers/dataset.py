@@ -75,7 +75,9 @@ class DatasetSpec:
 
 def depth_to_mm_png(depth_m: np.ndarray) -> bytes:
     """16-bit PNG bytes of depth in millimetres (0 stays 0; beyond 65.535 m clips)."""
-    return encode_png(np.clip(np.round(depth_m * 1000.0), 0, 65535).astype(np.uint16))
+    millimetres = np.asarray(depth_m, dtype=np.float32) * np.float32(1000.0)
+    np.rint(millimetres, out=millimetres)
+    return encode_png(np.clip(millimetres, 0, 65535, out=millimetres).astype(np.uint16))
 
 
 def _mask_png(mask: np.ndarray) -> bytes:
