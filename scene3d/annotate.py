@@ -58,6 +58,16 @@ def tight_box(mask: np.ndarray, offset_xy: tuple[int, int] = (0, 0)) -> tuple[in
     return x0, y0, int(cols[-1] - cols[0] + 1), int(rows[-1] - rows[0] + 1)
 
 
+def image_part(box_xywh: tuple[int, int, int, int], image_shape: tuple[int, ...]) -> tuple[slice, slice]:
+    """The rows and columns of an image of ``image_shape`` (H, W, ...) that a box (x, y, w, h)
+    covers (empty slices for a box wholly outside it)."""
+    x, y, w, h = box_xywh
+    top, left = min(max(y, 0), image_shape[0]), min(max(x, 0), image_shape[1])
+    return slice(top, max(top, min(y + h, image_shape[0]))), slice(
+        left, max(left, min(x + w, image_shape[1]))
+    )
+
+
 def overlap_share(a: np.ndarray, b: np.ndarray) -> float:
     """``|a & b| / min(|a|, |b|)`` of two boolean masks (0 when either is empty), as in RSS 2017."""
     smaller = min(int(a.sum()), int(b.sum()))
@@ -124,10 +134,13 @@ def annotate(
     """
     annotations = []
     for index, (whole, (name, category), pose) in enumerate(zip(silhouettes, names, poses, strict=True)):
-        mask = instances == index + 1
-        visible = int(mask.sum())
+        box = image_part(whole.bbox_xywh, instances.shape)  # all the object's pixels in the image
+        mine = instances[box] == index + 1
+        visible = int(np.count_nonzero(mine))
         if visible == 0:
             continue
+        mask = np.zeros(instances.shape, bool)
+        mask[box] = mine
         annotations.append(
             Annotation(
                 instance_id=index + 1,
@@ -135,12 +148,13 @@ def annotate(
                 category=category,
                 mask=mask,
                 amodal_mask=whole.mask,
-                bbox_xywh=tight_box(mask),
+                bbox_xywh=tight_box(mine, (-box[1].start, -box[0].start)),
                 amodal_bbox_xywh=whole.bbox_xywh,
                 px_count_visib=visible,
                 px_count_all=whole.px_count_all,
                 visib_fract=visibility_fraction(visible, whole.px_count_all),
-                truncation=1.0 - visibility_fraction(int(whole.mask.sum()), whole.px_count_all),
+                truncation=1.0
+                - visibility_fraction(int(np.count_nonzero(whole.mask[box])), whole.px_count_all),
                 rotation=pose[:3, :3].copy(),
                 translation_m=pose[:3, 3].copy(),
             )

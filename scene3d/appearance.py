@@ -130,11 +130,14 @@ def shadow_factors(
         candidates = np.arange(len(pixel_uv_m))
     else:
         order, sorted_u = by_u
-        strip = slice(np.searchsorted(sorted_u, low[0], "left"), np.searchsorted(sorted_u, high[0], "right"))
-        candidates = np.sort(order[strip])
-    inside = np.all((pixel_uv_m[candidates] >= low) & (pixel_uv_m[candidates] <= high), axis=1)
-    near = candidates[inside]
-    distance = distance_to_convex_polygon(pixel_uv_m[near], footprint_uv_m)
+        candidates = order[
+            np.searchsorted(sorted_u, low[0], "left") : np.searchsorted(sorted_u, high[0], "right")
+        ]
+    within = pixel_uv_m[candidates]
+    near = np.sort(candidates[np.all((within >= low) & (within <= high), axis=1)])
+    distance = distance_to_convex_polygon(
+        pixel_uv_m[near].astype(np.float32), footprint_uv_m.astype(np.float32)
+    )
     return near, (1.0 - strength * np.exp(-0.5 * (distance / falloff_m) ** 2)).astype(np.float32)
 
 

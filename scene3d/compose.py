@@ -99,10 +99,12 @@ def visible_instances_against(
     pixels are the image's pixels ``origins_xy[k]``.
     """
     limit = reference.limit_m
-    nearest = np.full(limit.shape, np.inf, dtype=np.float32)
+    boxes = [region(origins_xy[k] if origins_xy else (0, 0), d.shape) for k, d in enumerate(object_depths_m)]
+    nearest = np.empty(limit.shape, dtype=np.float32)  # only read inside the boxes
+    for box in boxes:
+        nearest[box] = np.inf
     instances = np.zeros(limit.shape, dtype=np.int32)
-    for index, depth in enumerate(object_depths_m):
-        box = region(origins_xy[index] if origins_xy else (0, 0), depth.shape)
+    for index, (depth, box) in enumerate(zip(object_depths_m, boxes, strict=True)):
         near, ids = nearest[box], instances[box]
         wins = (depth > 0) & (depth <= limit[box]) & (depth < near)
         near[wins] = depth[wins]
@@ -180,9 +182,21 @@ def _to_uint8(image: np.ndarray) -> np.ndarray:
 
 def _inside_ramp(instances: np.ndarray, width_px: float) -> np.ndarray:
     """(H, W) ramp from ``1 / width_px`` on the outline of all visible objects to 1 at
-    ``width_px`` pixels inside (the image border is not an outline); 0 outside."""
-    distance = cv2.distanceTransform((instances > 0).astype(np.uint8), cv2.DIST_L2, 5)
-    return np.clip(distance / width_px, 0.0, 1.0)
+    ``width_px`` pixels inside (the image border is not an outline); 0 outside. Computed on the
+    objects' box grown by one pixel (within the image): a path from inside to any background
+    pixel beyond it crosses background at the box's edge first, so the distances are those of
+    the whole image."""
+    ramp = np.zeros(instances.shape, np.float32)
+    visible = instances > 0
+    rows, cols = np.flatnonzero(visible.any(axis=1)), np.flatnonzero(visible.any(axis=0))
+    if rows.size:
+        box = (
+            slice(max(rows[0] - 1, 0), min(rows[-1] + 2, instances.shape[0])),
+            slice(max(cols[0] - 1, 0), min(cols[-1] + 2, instances.shape[1])),
+        )
+        distance = cv2.distanceTransform(visible[box].astype(np.uint8), cv2.DIST_L2, 5)
+        ramp[box] = np.clip(distance / width_px, 0.0, 1.0)
+    return ramp
 
 
 @dataclass(frozen=True)

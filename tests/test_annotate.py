@@ -16,6 +16,10 @@ def test_tight_box_agrees_with_pycocotools(mask: np.ndarray) -> None:
     assert list(tight_box(mask)) == mask_utils.toBbox(rle).astype(int).tolist()
     decoded = mask_utils.decode({"size": [9, 13], "counts": encode_rle(mask)["counts"].encode()})
     np.testing.assert_array_equal(decoded.astype(bool), mask)
+    # given the mask's box (tight, or any larger one, even past the border), the same RLE
+    x, y, w, h = tight_box(mask)
+    for box in [(x, y, w, h), (x - 3, y - 2, w + 5, h + 9), (-1, -1, 20, 20)]:
+        assert encode_rle(mask, box) == encode_rle(mask)
 
 
 def test_amodal_box_counts_the_off_image_part() -> None:

@@ -20,7 +20,7 @@ from collections.abc import Iterable, Iterator
 import numpy as np
 from pycocotools import mask as mask_utils
 
-from scene3d.annotate import Annotation
+from scene3d.annotate import Annotation, image_part
 
 
 def coco_image(index: int, width: int, height: int, scene_id: str, seed: list[int]) -> dict:
@@ -38,9 +38,17 @@ def coco_image(index: int, width: int, height: int, scene_id: str, seed: list[in
     }
 
 
-def encode_rle(mask: np.ndarray) -> dict:
-    """COCO compressed RLE ``{"size": [H, W], "counts": str}`` of a boolean (H, W) mask."""
-    rle = mask_utils.encode(np.asfortranarray(mask.astype(np.uint8)))
+def encode_rle(mask: np.ndarray, box_xywh: tuple[int, int, int, int] | None = None) -> dict:
+    """COCO compressed RLE ``{"size": [H, W], "counts": str}`` of a boolean (H, W) mask, all of
+    whose pixels lie in ``box_xywh`` if given (only that part is copied into the column-major
+    array pycocotools reads)."""
+    if box_xywh is None:
+        columns = np.asfortranarray(mask.astype(np.uint8))
+    else:
+        box = image_part(box_xywh, mask.shape)
+        columns = np.zeros(mask.shape, np.uint8, order="F")
+        columns[box] = mask[box]
+    rle = mask_utils.encode(columns)
     return {"size": [int(v) for v in rle["size"]], "counts": rle["counts"].decode("ascii")}
 
 
@@ -59,7 +67,7 @@ def coco_annotation(
         "category_id": category_id,
         "bbox": list(annotation.bbox_xywh),
         "area": annotation.px_count_visib,
-        "segmentation": encode_rle(annotation.mask),
+        "segmentation": encode_rle(annotation.mask, annotation.bbox_xywh),
         "iscrowd": int(ignore),
         "ignore": ignore,
         "amodal_bbox": list(annotation.amodal_bbox_xywh),
