@@ -13,7 +13,10 @@ everything; so does the CPU time per image (all the process's threads, the softw
 too), which gives composites per second per core. The ceilings are tight loops, in a fresh
 process, over one composite of the built-in kitchen: rendering its objects again, blending them
 again, encoding its files again, each alone; they say how close each stage of the job comes to
-what this machine allows it. Targets (issue 18): 3D >= 1.0x the 2D baseline in the same run;
+what this machine allows it. The scaling ceiling is that loop's work (kitchen composites made and
+encoded, no engine, no files) in one process and in two at once: what two workers could reach
+here at best (this machine's two virtual cores share more than plain CPU work shows: it is
+printed too). Targets (issue 18): 3D >= 1.0x the 2D baseline in the same run;
 >= 20 composites/s per worker core with default settings; 2 workers >= 1.85x one; start-up to
 the first image under 3 s; support planes computed once per scene.
 """
@@ -87,30 +90,56 @@ def median_of(runs: list[dict]) -> dict:
     }
 
 
+class _Kitchen:
+    """The built-in kitchen analysed and prepared, the library objects, a renderer, and one
+    composite of it: what the ceiling loops work on."""
+
+    def __init__(self) -> None:
+        from scene3d.geometry import analyse_scene
+        from scene3d.io import catalog
+        from scene3d.pipeline import CompositeParams, prepare_scene
+        from scene3d.render import PyrenderRenderer
+        from scene3d.writers.dataset import DatasetSpec
+
+        self.scene = catalog.load_scene(SCENES[0])
+        self.geometry = analyse_scene(self.scene)
+        self.assets = catalog.load_objects(list(ASSETS))
+        self.params = CompositeParams()
+        self.prepared = prepare_scene(self.scene, self.geometry, self.params)
+        self.renderer = PyrenderRenderer()
+        self.spec = DatasetSpec.for_assets(self.assets, (self.scene.scene_id,))
+        self.composite = self.make(0)
+
+    def make(self, seed: int):
+        """A composite with 4 objects drawn by ``seed``."""
+        from scene3d.pipeline import make_composite
+
+        return make_composite(
+            self.scene, self.geometry, self.assets, 4, np.random.default_rng(seed), self.renderer,
+            None, self.params, self.prepared,
+        )  # fmt: skip
+
+
 def run_ceilings(loops: int = 50) -> dict:
     """Milliseconds per image of each stage alone, repeated ``loops`` times over one composite of
     the built-in kitchen (called in a fresh child process)."""
     from scene3d.compose import FeatherBlender
-    from scene3d.geometry import analyse_scene
-    from scene3d.io import catalog
-    from scene3d.pipeline import CompositeParams, make_composite, prepare_scene, visible_instance_map
-    from scene3d.render import Lighting, PyrenderRenderer, render_objects
-    from scene3d.writers.dataset import DatasetSpec, encode_image
+    from scene3d.pipeline import visible_instance_map
+    from scene3d.render import Lighting, render_objects
+    from scene3d.writers.dataset import encode_image
 
-    scene = catalog.load_scene(SCENES[0])
-    geometry = analyse_scene(scene)
-    assets = catalog.load_objects(list(ASSETS))
-    params = CompositeParams()
-    prepared = prepare_scene(scene, geometry, params)
-    renderer = PyrenderRenderer()
-    composite = make_composite(
-        scene, geometry, assets, 4, np.random.default_rng(0), renderer, None, params, prepared
+    kitchen = _Kitchen()
+    scene, geometry, renderer, composite = (
+        kitchen.scene,
+        kitchen.geometry,
+        kitchen.renderer,
+        kitchen.composite,
     )
+    prepared, spec = kitchen.prepared, kitchen.spec
     lighting = Lighting(key_direction=tuple(geometry.gravity.down))
     placements = list(composite.placements)
     objects = render_objects(scene.intrinsics, placements, renderer, lighting)
     layers, instances = [o.layer for o in objects], visible_instance_map(prepared.occlusion, objects)
-    spec = DatasetSpec.for_assets(assets, (scene.scene_id,))
     loops_of = {
         "render": lambda: render_objects(scene.intrinsics, placements, renderer, lighting),
         "blend": lambda: FeatherBlender().blend(scene.rgb, layers, instances),
@@ -135,6 +164,45 @@ def _busy_work(_: int) -> float:
         image = rng.random((480, 640, 3), dtype=np.float32)
         sum(float(row.mean()) for row in np.sort(image, axis=1)[::8])
     return time.perf_counter() - started
+
+
+def _composite_loop(barrier, rates, seconds: float) -> None:
+    """In a fresh process: kitchen composites made and encoded over and over for ``seconds``
+    once every process is set up (``barrier``); composites per second put in ``rates``."""
+    from scene3d.writers.dataset import encode_image
+
+    kitchen = _Kitchen()
+    for seed in range(3):  # shaders, textures
+        kitchen.make(seed)
+    barrier.wait()
+    started, made = time.perf_counter(), 0
+    while time.perf_counter() - started < seconds:
+        encode_image(0, kitchen.make(made), [0, made], kitchen.spec)
+        made += 1
+    rates.put(made / (time.perf_counter() - started))
+
+
+def composite_scaling(rounds: int = 3, seconds: float = 4.0) -> float:
+    """How many more composites two processes make at once than one (placement, rendering,
+    compose and encoding of kitchen composites; no engine, no files): what this machine allows
+    a 2-worker job at best. The median of ``rounds`` ratios, 1 and 2 processes in turn."""
+    context = multiprocessing.get_context("spawn")
+    ratios = []
+    for _ in range(rounds):
+        totals = []
+        for processes in WORKERS:
+            barrier, rates = context.Barrier(processes), context.Queue()
+            children = [
+                context.Process(target=_composite_loop, args=(barrier, rates, seconds))
+                for _ in range(processes)
+            ]
+            for child in children:
+                child.start()
+            totals.append(sum(rates.get() for _ in children))
+            for child in children:
+                child.join()
+        ratios.append(totals[1] / totals[0])
+    return float(np.median(ratios))
 
 
 def machine_scaling() -> float:
@@ -166,7 +234,9 @@ def ratio_line(name: str, value: float, target: float, unit: str = "x") -> str:
     return f"- {name}: {value:.2f}{unit} (target >= {target:g}{unit}): {verdict}"
 
 
-def report(results: dict, images: int, rounds: int, scaling: float, ceilings: dict) -> str:
+def report(
+    results: dict, images: int, rounds: int, scaling: float, own_scaling: float, ceilings: dict
+) -> str:
     """The results as a Markdown table and the targets with their verdicts."""
     one = {m: results[f"{m}-1"] for m in METHODS}
     two = {m: results[f"{m}-2"] for m in METHODS}
@@ -236,7 +306,8 @@ def report(results: dict, images: int, rounds: int, scaling: float, ceilings: di
         ratio_line("3D composites per second per core (default settings)", per_core, 20.0, "/s")
         + f" ({one['3D']['rate_per_s']:.2f}/s of wall-clock time on one worker)",
         ratio_line("3D, 2 workers / 1 worker", two["3D"]["rate_per_s"] / one["3D"]["rate_per_s"], 1.85)
-        + f" (plain CPU work scales {scaling:.2f}x from 1 to 2 processes on this machine)",
+        + f" (the same work without the engine, composites made and encoded in a loop, scales"
+        f" {own_scaling:.2f}x from 1 to 2 processes on this machine; plain CPU work {scaling:.2f}x)",
         f"- 3D start-up to the first image: {one['3D']['startup_s']:.2f} s (target < 3 s): "
         + ("met" if one["3D"]["startup_s"] < 3.0 else "MISSED"),
         f"- support planes once per scene: {one['3D']['planes']['calls']:.0f} analyses and preparations for "
@@ -284,12 +355,21 @@ def main() -> None:
                     file=sys.stderr,
                 )
     results = {key: median_of(values) for key, values in runs.items()}
-    scaling = machine_scaling()
+    scaling, own_scaling = machine_scaling(), composite_scaling()
     ceilings = _in_child("ceilings", args.images)
-    text = report(results, args.images, args.rounds, scaling, ceilings)
+    text = report(results, args.images, args.rounds, scaling, own_scaling, ceilings)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "result.json").write_text(
-        json.dumps({"machine": machine(), "results": results, "runs": runs, "ceilings": ceilings}, indent=1)
+        json.dumps(
+            {
+                "machine": machine(),
+                "results": results,
+                "runs": runs,
+                "ceilings": ceilings,
+                "scaling": {"plain_cpu": scaling, "composite_loop": own_scaling},
+            },
+            indent=1,
+        )
         + "\n"
     )
     (args.out / "result.md").write_text(text + "\n")
