@@ -17,6 +17,7 @@ import numpy as np
 import trimesh
 from PIL import Image
 
+from scene3d.io.cache import cache_key, cached_arrays
 from scene3d.objects import ObjectAsset
 
 RGB = tuple[int, int, int]
@@ -272,11 +273,33 @@ def _canvas(height_px: int, width_px: int, colour: RGB) -> np.ndarray:
     return np.full((height_px, width_px, 3), colour, dtype=np.uint8)
 
 
-def _grain(image: np.ndarray, rng: np.random.Generator, sigma: float) -> np.ndarray:
-    """``image`` (H, W, 3) uint8 with Gaussian per-pixel luminance noise of ``sigma`` levels."""
-    grained = image.astype(np.float64)
-    grained += rng.normal(0.0, sigma, image.shape[:2])[..., None]
-    return np.clip(grained, 0, 255, out=grained).astype(np.uint8)
+def _grain(image: np.ndarray, seed: int, sigma: float) -> np.ndarray:
+    """``image`` (H, W, 3) uint8 with Gaussian per-pixel luminance noise of ``sigma`` levels drawn
+    by ``numpy.random.default_rng(seed)``. Kept in the cache (scene3d.io.cache, by the image's
+    bytes, the seed, sigma and numpy's version): drawing a million normals per texture was most
+    of the time the library objects took to make."""
+
+    def grained() -> dict[str, np.ndarray]:
+        noisy = image.astype(np.float64)
+        noisy += np.random.default_rng(seed).normal(0.0, sigma, image.shape[:2])[..., None]
+        return {"texture": np.clip(noisy, 0, 255, out=noisy).astype(np.uint8)}
+
+    key = cache_key(
+        "grain",
+        np.ascontiguousarray(image).tobytes(),
+        str(image.shape),
+        str(seed),
+        repr(sigma),
+        np.__version__,
+    )
+    found = cached_arrays(
+        "textures",
+        key,
+        ("texture",),
+        grained,
+        lambda arrays: arrays["texture"].shape == image.shape and arrays["texture"].dtype == np.uint8,
+    )
+    return found["texture"]
 
 
 def _put_text(
@@ -604,7 +627,7 @@ def cereal_box_texture(variant: int = 0) -> np.ndarray:
     for face, panel in panels.items():
         x0, y0, x1, y1 = net[face]
         atlas[y0:y1, x0:x1] = panel
-    return _grain(atlas, np.random.default_rng(variant), 2.0)
+    return _grain(atlas, variant, 2.0)
 
 
 def cereal_box(variant: int = 0) -> ObjectAsset:
@@ -742,7 +765,7 @@ def mug(variant: int = 0) -> ObjectAsset:
         np.concatenate([body_vertices, handle_vertices]),
         np.concatenate([body_faces, handle_faces + len(body_vertices)]),
         np.concatenate([_into_rect(body_uv, wrap_rect), _into_rect(handle_uv, handle_rect)]),
-        _grain(atlas, np.random.default_rng(variant), 1.5),
+        _grain(atlas, variant, 1.5),
     )
     return ObjectAsset.from_mesh(f"mug_{variant}", "mug", mesh)
 
@@ -800,7 +823,7 @@ def bowl(variant: int = 0) -> ObjectAsset:
     """A glazed bowl on a foot ring: 0.16 m diameter, 0.06 m tall, open top; category ``bowl``."""
     scheme = _BOWL_SCHEMES[variant % len(_BOWL_SCHEMES)]
     profile = _bowl_profile()
-    wrap = _grain(_bowl_wrap(profile, scheme), np.random.default_rng(variant), 1.5)
+    wrap = _grain(_bowl_wrap(profile, scheme), variant, 1.5)
     mesh = _revolve_wrapped(profile.points, wrap, 96)
     return ObjectAsset.from_mesh(f"bowl_{variant}", "bowl", mesh)
 
@@ -885,7 +908,7 @@ def bottle(variant: int = 0) -> ObjectAsset:
     """A capped glass bottle with a paper label: 0.07 m diameter, 0.25 m tall; category ``bottle``."""
     scheme = _BOTTLE_SCHEMES[variant % len(_BOTTLE_SCHEMES)]
     profile = _bottle_profile()
-    texture = _grain(_bottle_wrap(profile, scheme), np.random.default_rng(variant), 1.5)
+    texture = _grain(_bottle_wrap(profile, scheme), variant, 1.5)
     mesh = _revolve_wrapped(profile.points, texture, 64)
     return ObjectAsset.from_mesh(f"bottle_{variant}", "bottle", mesh)
 
