@@ -101,6 +101,25 @@ def test_yaml_config_and_command_line_overrides(tmp_path: Path, capsys) -> None:
 
 
 @pytest.mark.parametrize(
+    ("text", "flag", "message"),
+    [
+        ("seed: abc\n", ["--seed", "3"], "seed: expected an integer, got 'abc'"),
+        ("antialias: 'yes'\n", ["--antialias"], "antialias: expected"),
+        ("sensor_depth: 'no'\n", ["--no-sensor-depth"], "sensor_depth: expected"),
+    ],
+)
+def test_a_bad_config_value_is_refused_even_where_a_flag_overrides_it(
+    tmp_path: Path, capsys, text: str, flag: list[str], message: str
+) -> None:
+    config = tmp_path / "job.yaml"
+    config.write_text("scenes: [demo_shelf_0001]\n" + text)
+    code, _, err = run_cli(capsys, "generate", "--config", str(config), *flag, "--out", str(tmp_path / "out"))
+    assert code == 2
+    assert err.count("\n") == 1 and message in err and str(config) in err
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize(
     ("text", "message"),
     [
         ("scenes: [demo_shelf_0001]\nimagess: 3\n", "unknown key(s) imagess"),

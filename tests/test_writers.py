@@ -230,3 +230,37 @@ def test_png_encoding_is_lossless_with_either_encoder(
         assert data == encoder.from_ndarray(np.ascontiguousarray(pixels[:, ::-1]))
     if fast and not channels:
         assert data == images.grey_png(np.ascontiguousarray(pixels[:, ::-1]))
+
+
+@pytest.mark.parametrize(
+    "pixels",
+    [
+        np.zeros((4, 4), np.int32),
+        np.array([[-5, 5]], np.int16),
+        np.zeros((4, 4), np.float32),
+        np.array([[True, False]]),
+        np.zeros((0, 5), np.uint16),
+        np.zeros(5, np.uint8),
+        np.zeros((3, 3, 2), np.uint8),
+    ],
+    ids=["int32", "int16", "float32", "bool", "empty", "1-D", "2 channels"],
+)
+def test_png_encoding_refuses_what_it_cannot_write_exactly(pixels: np.ndarray) -> None:
+    """Not uint8/uint16, not (H, W) or (H, W, 1/3/4), or no pixel: an error, never a PNG of other
+    values (OpenCV would clip or scale them)."""
+    from scene3d.io import images
+
+    for encode in (images.encode_png, images.grey_png):
+        with pytest.raises(ValueError):
+            encode(pixels)
+
+
+def test_big_endian_16_bit_pixels_are_written_as_they_are() -> None:
+    import cv2
+
+    from scene3d.io import images
+
+    pixels = np.arange(0, 65535, 4099, dtype=">u2").reshape(2, 8)
+    data = images.encode_png(pixels)
+    assert data == images.grey_png(pixels.astype(np.uint16))
+    assert np.array_equal(cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED), pixels)

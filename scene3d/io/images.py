@@ -110,10 +110,17 @@ def encode_png(image: np.ndarray) -> bytes:
     the rest and, where fpng or isal are not installed, everything by OpenCV. The pixels
     decoded are the same either way.
     """
+    channels = image.shape[2] if image.ndim == 3 else 1
+    if image.dtype.kind != "u" or image.dtype.itemsize not in (1, 2) or image.ndim not in (2, 3):
+        raise ValueError(
+            f"PNG images are uint8 or uint16 (H, W) or (H, W, C), got {image.dtype} {image.shape}"
+        )
+    if channels not in (1, 3, 4) or not image.size:
+        raise ValueError(f"PNG images have 1, 3 or 4 channels and some pixels, got shape {image.shape}")
     colour = image.ndim == 3 and image.shape[2] in (3, 4)
-    if fpng is not None and colour and image.dtype == np.uint8:
+    if fpng is not None and colour and image.dtype.itemsize == 1:
         return fpng.from_ndarray(np.ascontiguousarray(image))
-    if isal_zlib is not None and image.ndim == 2 and image.dtype in (np.uint8, np.uint16) and image.size:
+    if isal_zlib is not None and image.ndim == 2:
         return grey_png(image)
     if colour:
         image = cv2.cvtColor(image, cv2.COLOR_RGB2BGR if image.shape[2] == 3 else cv2.COLOR_RGBA2BGRA)
@@ -137,6 +144,8 @@ def grey_png(image: np.ndarray) -> bytes:
     """PNG bytes of a non-empty grey uint8/uint16 image (H, W): every row Sub-filtered (each byte
     less the one a pixel before it, as the PNG standard defines), deflated by ISA-L (the isal
     package), in one IDAT chunk."""
+    if image.ndim != 2 or image.dtype.kind != "u" or image.dtype.itemsize not in (1, 2) or not image.size:
+        raise ValueError(f"grey PNGs are non-empty uint8/uint16 (H, W), got {image.dtype} {image.shape}")
     height, width = image.shape
     size = image.dtype.itemsize
     rows = np.ascontiguousarray(image, dtype=f">u{size}").view(np.uint8).reshape(height, width * size)

@@ -184,11 +184,13 @@ _LIST_KEYS = ("scenes", "assets", "formats")
 
 
 def read_config(path: Path) -> dict:
-    """The keys of a YAML job file, checked against JobConfig's fields (values not yet)."""
+    """The settings of a YAML job file, every key and value checked (InputError naming the file),
+    also those a command-line flag will override: a mistake in the file is never hidden."""
     values = read_settings(path, {f.name for f in dataclasses.fields(JobConfig)}, "job settings")
     for key in _LIST_KEYS:
         if isinstance(values.get(key), str):
             values[key] = [item.strip() for item in values[key].split(",") if item.strip()]
+    make_config({"scenes": ["(given on the command line)"], **values}, str(path))
     return values
 
 
