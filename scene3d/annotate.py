@@ -68,6 +68,17 @@ def image_part(box_xywh: tuple[int, int, int, int], image_shape: tuple[int, ...]
     )
 
 
+def canvas_part(
+    origin_xy: tuple[int, int], canvas_shape: tuple[int, ...], image_shape: tuple[int, ...]
+) -> tuple[tuple[slice, slice], tuple[slice, slice]]:
+    """Where a canvas of ``canvas_shape`` (h, w, ...) whose top-left pixel is the image's pixel
+    ``origin_xy`` (x, y) overlaps the image: those rows and columns of the image, and of the
+    canvas (both empty where it lies wholly outside)."""
+    x0, y0 = origin_xy
+    rows, cols = image_part((x0, y0, canvas_shape[1], canvas_shape[0]), image_shape)
+    return (rows, cols), (slice(rows.start - y0, rows.stop - y0), slice(cols.start - x0, cols.stop - x0))
+
+
 def overlap_share(a: np.ndarray, b: np.ndarray) -> float:
     """``|a & b| / min(|a|, |b|)`` of two boolean masks (0 when either is empty), as in RSS 2017."""
     smaller = min(int(a.sum()), int(b.sum()))
@@ -108,13 +119,9 @@ def silhouette(
 def paste_window(canvas: np.ndarray, origin_xy: tuple[int, int], image_shape: tuple[int, int]) -> np.ndarray:
     """An image-sized array (H, W, ...) of zeros holding the part of ``canvas`` inside the image,
     the canvas's top-left pixel at the image's pixel ``origin_xy`` (x, y)."""
-    x0, y0 = origin_xy
-    h, w = image_shape
-    out = np.zeros((h, w, *canvas.shape[2:]), canvas.dtype)
-    top, left = max(y0, 0), max(x0, 0)
-    bottom, right = min(y0 + canvas.shape[0], h), min(x0 + canvas.shape[1], w)
-    if bottom > top and right > left:
-        out[top:bottom, left:right] = canvas[top - y0 : bottom - y0, left - x0 : right - x0]
+    out = np.zeros((*image_shape, *canvas.shape[2:]), canvas.dtype)
+    in_image, in_canvas = canvas_part(origin_xy, canvas.shape, image_shape)
+    out[in_image] = canvas[in_canvas]
     return out
 
 

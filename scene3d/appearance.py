@@ -13,17 +13,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from scene3d.compose import Layer
+from scene3d.compose import Layer, grown
 from scene3d.placement import Placement, PlacementSpace
-
-
-def _grown(box: tuple[slice, slice], margin_px: int, shape: tuple[int, ...]) -> tuple[slice, slice]:
-    """An image region grown by ``margin_px`` on every side, within an image of ``shape``."""
-    rows, cols = box
-    return (
-        slice(max(0, rows.start - margin_px), min(shape[0], rows.stop + margin_px)),
-        slice(max(0, cols.start - margin_px), min(shape[1], cols.stop + margin_px)),
-    )
 
 
 def colour_gains(
@@ -43,7 +34,7 @@ def colour_gains(
     gains: list[np.ndarray | None] = []
     for index, layer in enumerate(layers):
         mine = instances[layer.box] == index + 1
-        around_box = _grown(layer.box, ring_px, instances.shape)
+        around_box = grown(layer.box, ring_px, instances.shape)
         mine_around = instances[around_box] == index + 1
         ring = (cv2.dilate(mine_around.astype(np.uint8), kernel) > 0) & (instances[around_box] == 0)
         if not mine.any() or not ring.any():

@@ -87,6 +87,15 @@ def region(origin_xy: tuple[int, int], shape: tuple[int, ...]) -> tuple[slice, s
     return slice(y, y + shape[0]), slice(x, x + shape[1])
 
 
+def grown(box: tuple[slice, slice], margin_px: int, shape: tuple[int, ...]) -> tuple[slice, slice]:
+    """An image region grown by ``margin_px`` on every side, within an image of ``shape``."""
+    rows, cols = box
+    return (
+        slice(max(0, rows.start - margin_px), min(shape[0], rows.stop + margin_px)),
+        slice(max(0, cols.start - margin_px), min(shape[1], cols.stop + margin_px)),
+    )
+
+
 def visible_instances_against(
     reference: OcclusionReference,
     object_depths_m: list[np.ndarray],
@@ -190,10 +199,7 @@ def _inside_ramp(instances: np.ndarray, width_px: float) -> np.ndarray:
     visible = instances > 0
     rows, cols = np.flatnonzero(visible.any(axis=1)), np.flatnonzero(visible.any(axis=0))
     if rows.size:
-        box = (
-            slice(max(rows[0] - 1, 0), min(rows[-1] + 2, instances.shape[0])),
-            slice(max(cols[0] - 1, 0), min(cols[-1] + 2, instances.shape[1])),
-        )
+        box = grown((slice(rows[0], rows[-1] + 1), slice(cols[0], cols[-1] + 1)), 1, instances.shape)
         distance = cv2.distanceTransform(visible[box].astype(np.uint8), cv2.DIST_L2, 5)
         ramp[box] = np.clip(distance / width_px, 0.0, 1.0)
     return ramp

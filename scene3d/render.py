@@ -14,7 +14,7 @@ from typing import Protocol
 
 import numpy as np
 
-from scene3d.annotate import Silhouette, silhouette
+from scene3d.annotate import Silhouette, canvas_part, silhouette
 from scene3d.camera import Intrinsics
 from scene3d.compose import Layer
 from scene3d.objects import ObjectAsset
@@ -385,13 +385,10 @@ def _rendered_object(
 ) -> RenderedObject:
     """The RenderedObject of a placement's render on the canvas ``window`` (x0, y0, width, height)."""
     x0, y0, width, height = window
-    left, top = min(max(x0, 0), intrinsics.width), min(max(y0, 0), intrinsics.height)
-    right = max(left, min(x0 + width, intrinsics.width))
-    bottom = max(top, min(y0 + height, intrinsics.height))
-    inside = (slice(top - y0, bottom - y0), slice(left - x0, right - x0))
+    (rows, cols), inside = canvas_part((x0, y0), (height, width), (intrinsics.height, intrinsics.width))
     return RenderedObject(
         placement,
-        Layer(render.rgb[inside], render.alpha[inside], (left, top)),
+        Layer(render.rgb[inside], render.alpha[inside], (cols.start, rows.start)),
         render.depth_m[inside],
         silhouette(render.mask, (x0, y0), (intrinsics.height, intrinsics.width)),
     )

@@ -175,7 +175,9 @@ def _incidence_deg(
         z = depth_m[r, c].astype(np.float64)
         return (c - intrinsics.cx) / intrinsics.fx * z, (r - intrinsics.cy) / intrinsics.fy * z, z
 
-    def difference(before: tuple[np.ndarray, ...], after: tuple[np.ndarray, ...], step: np.ndarray):
+    def difference(
+        before: tuple[np.ndarray, ...], after: tuple[np.ndarray, ...], step: np.ndarray
+    ) -> list[np.ndarray]:
         spacing = np.maximum(step, 1)
         return [(a - b) / spacing for a, b in zip(after, before, strict=True)]
 

@@ -117,7 +117,7 @@ def encode_png(image: np.ndarray) -> bytes:
         )
     if channels not in (1, 3, 4) or not image.size:
         raise ValueError(f"PNG images have 1, 3 or 4 channels and some pixels, got shape {image.shape}")
-    colour = image.ndim == 3 and image.shape[2] in (3, 4)
+    colour = channels in (3, 4)
     if fpng is not None and colour and image.dtype.itemsize == 1:
         return fpng.from_ndarray(np.ascontiguousarray(image))
     if isal_zlib is not None and image.ndim == 2:
