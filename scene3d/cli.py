@@ -27,8 +27,8 @@ from scene3d.baseline.paste import PAPER_VARIANTS, Variant, parse_variant
 from scene3d.compose import BLENDERS, HolePolicy
 from scene3d.detection.params import MODELS, AugmentParams, TrainParams
 from scene3d.errors import STOP_SIGNALS, InputError, Interrupted, JobError, Scene3dError, excerpt, one_line
-from scene3d.geometry import analyse_scene
 from scene3d.io import catalog, nyu_labeled
+from scene3d.io.analyses import analysed_scene
 from scene3d.io.cache import cache_dir
 from scene3d.io.fetch import NYU_LABELED_URL, download
 from scene3d.io.files import check_apart, check_output_dir, json_bytes, staged_dir, write_member
@@ -599,7 +599,7 @@ def _variants(text: str) -> list[Variant]:
 def _comparison(config: JobConfig, variants: list[Variant], out: Path, data: Path | None) -> None:
     """Compare the 3D compositor with ``variants`` on the config's one scene; print the numbers."""
     scene = catalog.load_scene(config.scenes[0], data)
-    geometry = analyse_scene(scene)
+    geometry = analysed_scene(scene)
     assets = catalog.load_objects(list(config.assets), data)
     renderer = PyrenderRenderer()
     try:
@@ -799,7 +799,7 @@ def _planes(args: argparse.Namespace) -> int:
     check_output_dir(args.out, args.overwrite)
     check_apart(args.out, [catalog.resolve_scene(args.scene, args.data_dir)])
     scene = catalog.load_scene(args.scene, args.data_dir)
-    geometry = analyse_scene(scene)
+    geometry = analysed_scene(scene)
     summary = planes_summary(scene, geometry)
     with staged_dir(args.out, args.overwrite) as staging:
         write_member(staging, "planes.json", json_bytes(summary))

@@ -132,7 +132,7 @@ class _Obstacles:
 
     def moved(self, to_uv: Callable[[np.ndarray], np.ndarray]) -> _Obstacles:
         """The same points in other coordinates of the plane (``to_uv`` maps (N, 2) to them)."""
-        return self if self.tree is None else _Obstacles(cKDTree(to_uv(self.tree.data)), self.heights_m)
+        return self if self.tree is None else _Obstacles(_tree(to_uv(self.tree.data)), self.heights_m)
 
     def blocks(self, uv_m: np.ndarray, radius_m: float, height_m: float) -> bool:
         """Whether a point lower than ``height_m`` lies within ``radius_m`` of ``uv_m``."""
@@ -157,11 +157,13 @@ def _obstacles(points_m: np.ndarray, surface: SupportSurface, clearance_m: float
     above = heights > clearance_m
     if not np.any(above):
         return _Obstacles(None, np.zeros(0))
-    return _Obstacles(cKDTree(surface.to_plane_uv(points_m[above])), heights[above])
+    return _Obstacles(_tree(surface.to_plane_uv(points_m[above])), heights[above])
 
 
 def _tree(uv_m: np.ndarray) -> cKDTree | None:
-    return cKDTree(uv_m) if len(uv_m) else None
+    """A k-d tree over plane points (N, 2), None for none. Split at sliding midpoints rather
+    than medians: twice as fast to build, and queries answer the same for any tree's shape."""
+    return cKDTree(uv_m, balanced_tree=False) if len(uv_m) else None
 
 
 @dataclass(frozen=True, eq=False)
@@ -201,7 +203,7 @@ class _PlaneEvidence:
     def moved(self, to_uv: Callable[[np.ndarray], np.ndarray]) -> _PlaneEvidence:
         """The same evidence in other coordinates of the plane (``to_uv`` maps (N, 2) to them)."""
         return _PlaneEvidence(
-            *(None if t is None else cKDTree(to_uv(t.data)) for t in (self.see_through, self.hidden))
+            *(None if t is None else _tree(to_uv(t.data)) for t in (self.see_through, self.hidden))
         )
 
 
@@ -401,6 +403,10 @@ class PlacementSpace:
 
 def _same_plane(a: SupportSurface, b: SupportSurface) -> bool:
     return abs(a.offset_m - b.offset_m) < 1e-3 and float(a.normal @ b.normal) > np.cos(np.radians(0.1))
+
+
+PLACEMENT_RECORDS = (PlacementSpace, _Obstacles, _PlaneEvidence)
+"""The dataclasses a PlacementSpace is made of (for keeping one, see scene3d.io.cache)."""
 
 
 def _outline_on(surface: SupportSurface, other: SupportSurface) -> shapely.Geometry:

@@ -37,8 +37,9 @@ from scene3d.baseline.paste import ObjectView, PasteParams, object_views, parse_
 from scene3d.compose import BLENDERS, HolePolicy, OcclusionParams
 from scene3d.composite import Composite
 from scene3d.errors import InputError, excerpt
-from scene3d.geometry import SceneGeometry, analyse_scene
+from scene3d.geometry import SceneGeometry
 from scene3d.io import catalog
+from scene3d.io.analyses import analysed_scene, prepared_scene
 from scene3d.io.files import (
     check_apart,
     folder_is_empty,
@@ -51,7 +52,7 @@ from scene3d.io.files import (
 )
 from scene3d.jobs.engines import make_engine
 from scene3d.objects import ObjectAsset
-from scene3d.pipeline import CompositeParams, ScenePreparation, make_composite, prepare_scene
+from scene3d.pipeline import CompositeParams, ScenePreparation, make_composite
 from scene3d.placement import POSITIONS, PlacementParams
 from scene3d.render import PyrenderRenderer, Renderer
 from scene3d.scene import Scene
@@ -282,7 +283,7 @@ class _Worker:
         scene = catalog.load_scene(ref, self.data)
         with stage("planes"):
             try:
-                geometry = analyse_scene(scene)
+                geometry = analysed_scene(scene)
             except InputError as error:
                 prepared = _UnusableScene(scene.scene_id, error.reason)
             else:
@@ -291,6 +292,13 @@ class _Worker:
         while len(self.scenes) > SCENES_KEPT:
             self.scenes.popitem(last=False)
         return prepared
+
+    def preparation(self, prepared: _UsableScene) -> ScenePreparation:
+        """The scene's preparation for the 3D compositor, made (or read from the cache) once."""
+        if prepared.preparation is None:
+            with stage("planes"):
+                prepared.preparation = prepared_scene(prepared.scene, prepared.geometry, self.params)
+        return prepared.preparation
 
     def spec(self, scene_ids: tuple[str, ...]) -> DatasetSpec:
         return DatasetSpec.for_assets(self.assets, scene_ids, self.config.formats, self.config.previews)
@@ -304,9 +312,6 @@ class _Worker:
         seed = [self.config.seed, index]
         rng = np.random.default_rng(seed)
         if self.config.method == "3d":
-            if prepared.preparation is None:
-                with stage("planes"):
-                    prepared.preparation = prepare_scene(prepared.scene, prepared.geometry, self.params)
             composite = make_composite(
                 prepared.scene,
                 prepared.geometry,
@@ -316,7 +321,7 @@ class _Worker:
                 self.renderer,
                 None,
                 self.params,
-                prepared.preparation,
+                self.preparation(prepared),
             )
         else:
             composite = self.paste(prepared, rng)
@@ -363,11 +368,16 @@ def _stop_worker() -> None:
         _WORKER = None
 
 
-def _check_scene(ref: str) -> tuple[str, str | None]:
-    """The scene's id, and why it is unusable (None if it is usable)."""
+def _check_scene(task: tuple[str, bool]) -> tuple[str, str | None]:
+    """The scene's id, and why it is unusable (None if it is usable). With ``task`` = (ref,
+    True), a usable scene is also prepared for the 3D compositor, once for all workers: they
+    read the preparation from the cache (scene3d.io.analyses) rather than each making it."""
+    ref, prepare_now = task
     prepared = _WORKER.prepare(ref)
     if isinstance(prepared, _UnusableScene):
         return prepared.scene_id, prepared.reason
+    if prepare_now and _WORKER.config.method == "3d":
+        _WORKER.preparation(prepared)
     return prepared.scene.scene_id, None
 
 
@@ -553,7 +563,9 @@ def _generate_into(
     """The job of :func:`generate`, written into the folder ``out``."""
     runner = make_engine(engine, _start_worker, _stop_worker, (config, data), workers, address)
     try:
-        checks = runner.map(_check_scene, list(refs))
+        # several workers: each scene is analysed and prepared by one, at the same time as the
+        # others, and read from the cache by the rest (one worker prepares a scene at its first image)
+        checks = runner.map(_check_scene, [(ref, workers > 1 or engine == "ray") for ref in refs])
         skipped = {scene_id: reason for scene_id, reason in checks if reason is not None}
         usable = [ref for ref, (_, reason) in zip(refs, checks, strict=True) if reason is None]
         if len(refs) == 1 and not usable:
