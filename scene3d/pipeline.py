@@ -106,9 +106,13 @@ class ScenePreparation:
 
 
 def prepare_scene(scene: Scene, geometry: SceneGeometry, params: CompositeParams) -> ScenePreparation:
-    """The ScenePreparation of a scene under ``params``."""
+    """The ScenePreparation of a scene under ``params`` (for positions by area, with the cells
+    they are drawn from)."""
+    space = placement_space(scene, geometry.targets, params.placement.clearance_m)
+    if params.placement.positions == "area":
+        space.supported_cells(params.placement.hidden_support_gap_m)
     return ScenePreparation(
-        placement_space(scene, geometry.targets, params.placement.clearance_m),
+        space,
         occlusion_reference(scene.depth_m, params.occlusion),
         sensor_profile(scene.rgb) if params.sensor is not None else None,
         scene_depth_sensor(scene, geometry) if params.sensor_depth else None,

@@ -12,7 +12,7 @@ from __future__ import annotations
 import functools
 from collections import Counter
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
@@ -265,6 +265,8 @@ class PlacementSpace:
         outline: per surface, the union of the visible outlines on its plane.
         hull: per surface, the convex hull of ``outline``.
         evidence: per surface, where its plane is seen through or hidden.
+        cells_by_gap: what supported_cells found, by gap (filled as it is asked; a kept
+            preparation holds it, see scene3d.io.analyses).
     """
 
     surfaces: tuple[SupportSurface, ...]
@@ -276,6 +278,7 @@ class PlacementSpace:
     outline: tuple[shapely.Geometry, ...]
     hull: tuple[Polygon, ...]
     evidence: tuple[_PlaneEvidence, ...]
+    cells_by_gap: dict[float, _SupportCells] = field(default_factory=dict, repr=False)
 
     @functools.cached_property
     def pixel_offsets(self) -> np.ndarray:
@@ -295,7 +298,7 @@ class PlacementSpace:
         ``gap_m`` as there), each with its clearance: about how far (metres) support reaches
         around its centre (a distance transform of the cells), and its distance to the nearest
         point where the camera sees through the plane. Computed once per gap."""
-        if gap_m not in self._cells:
+        if gap_m not in self.cells_by_gap:
             centres, owners, clearances = [np.zeros((0, 2))], [np.zeros(0, int)], [np.zeros(0)]
             grid_rc, near_outline, seen_past = [np.zeros((0, 2), int)], [np.zeros(0, bool)], [np.zeros(0)]
             lowest: dict[int, np.ndarray] = {}
@@ -326,7 +329,7 @@ class PlacementSpace:
                 near_outline.append(
                     shapely.dwithin(self.outline[index], shapely.points(grid[supported]), CELL_REACH_M)
                 )
-            self._cells[gap_m] = _SupportCells(
+            self.cells_by_gap[gap_m] = _SupportCells(
                 np.concatenate(centres),
                 np.concatenate(owners),
                 np.concatenate(clearances),
@@ -335,7 +338,7 @@ class PlacementSpace:
                 np.concatenate(near_outline),
                 lowest,
             )
-        return self._cells[gap_m]
+        return self.cells_by_gap[gap_m]
 
     def cells_for(self, gap_m: float, reach_m: float, top_m: float) -> np.ndarray:
         """Indices into supported_cells(gap_m) of the cells a footprint of radius ``reach_m``
@@ -371,10 +374,6 @@ class PlacementSpace:
         return self._choices[key]
 
     @functools.cached_property
-    def _cells(self) -> dict[float, _SupportCells]:
-        return {}
-
-    @functools.cached_property
     def _choices(self) -> dict[tuple[float, float, float], np.ndarray]:
         return {}
 
@@ -405,7 +404,7 @@ def _same_plane(a: SupportSurface, b: SupportSurface) -> bool:
     return abs(a.offset_m - b.offset_m) < 1e-3 and float(a.normal @ b.normal) > np.cos(np.radians(0.1))
 
 
-PLACEMENT_RECORDS = (PlacementSpace, _Obstacles, _PlaneEvidence)
+PLACEMENT_RECORDS = (PlacementSpace, _Obstacles, _PlaneEvidence, _SupportCells)
 """The dataclasses a PlacementSpace is made of (for keeping one, see scene3d.io.cache)."""
 
 
