@@ -207,10 +207,10 @@ def simulate_readings(
     if not objects.any():
         return exact_depth_m
     height, width = objects.shape
-    rows, cols = np.nonzero(objects)
+    rows, cols = np.flatnonzero(objects.any(axis=1)), np.flatnonzero(objects.any(axis=0))
     pad = 10
-    top, bottom = max(rows.min() - pad, 0), min(rows.max() + pad + 1, height)
-    left, right = max(cols.min() - pad, 0), min(cols.max() + pad + 1, width)
+    top, bottom = max(rows[0] - pad, 0), min(rows[-1] + pad + 1, height)
+    left, right = max(cols[0] - pad, 0), min(cols[-1] + pad + 1, width)
     depth = exact_depth_m.copy()
     window = depth[top:bottom, left:right]
     mine = objects[top:bottom, left:right]
