@@ -16,7 +16,10 @@ again, encoding its files again, each alone; they say how close each stage of th
 what this machine allows it. The scaling ceiling is that loop's work (kitchen composites made and
 encoded, no engine, no files) in one process and in two at once: what two workers could reach
 here at best (this machine's two virtual cores share more than plain CPU work shows: it is
-printed too). Targets (issue 18): 3D >= 1.0x the 2D baseline in the same run;
+printed too). Scene analyses and preparations come from scene3d's cache once the first round
+has filled it (as in any job on scenes seen before); one more 3D job per round starts with a cache
+that holds none of them (the rest of it, stable poses and textures, copied), for the start-up of a
+job on new scenes. Targets (issue 18): 3D >= 1.0x the 2D baseline in the same run;
 >= 20 composites/s per worker core with default settings; 2 workers >= 1.85x one; start-up to
 the first image under 3 s; support planes computed once per scene.
 """
@@ -38,6 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
+from scene3d.io.cache import cache_dir
 from scene3d.jobs.generate import JobConfig, generate
 from scene3d.timing import STAGES, recording
 
@@ -277,6 +281,9 @@ def report(
     )
     row("planes: ms per call", {m: one[m]["planes"]["ms_per_call"] for m in METHODS}, "{:.0f}")
     row("start-up to first image, s, 1 worker", {m: one[m]["startup_s"] for m in METHODS}, "{:.1f}")
+    fresh = results["3D-1-new-scenes"]
+    lines.append(f"| start-up, s, 1 worker, scenes not in the cache | {fresh['startup_s']:.1f} | | |")
+    lines.append(f"| composites/s, 1 worker, scenes not in the cache | {fresh['rate_per_s']:.2f} | | |")
     row("peak RSS per worker, MB, 1 worker", {m: one[m]["peak_rss_mb"]["worker"] for m in METHODS}, "{:.0f}")
     row("peak RSS per worker, MB, 2 workers", {m: two[m]["peak_rss_mb"]["worker"] for m in METHODS}, "{:.0f}")
     row(
@@ -309,7 +316,8 @@ def report(
         + f" (the same work without the engine, composites made and encoded in a loop, scales"
         f" {own_scaling:.2f}x from 1 to 2 processes on this machine; plain CPU work {scaling:.2f}x)",
         f"- 3D start-up to the first image: {one['3D']['startup_s']:.2f} s (target < 3 s): "
-        + ("met" if one["3D"]["startup_s"] < 3.0 else "MISSED"),
+        + ("met" if one["3D"]["startup_s"] < 3.0 else "MISSED")
+        + f" ({fresh['startup_s']:.2f} s on scenes not in the cache)",
         f"- support planes once per scene: {one['3D']['planes']['calls']:.0f} analyses and preparations for "
         f"{len(SCENES)} scenes and {images} images: "
         + ("met" if one["3D"]["planes"]["calls"] == 2 * len(SCENES) else "MISSED"),
@@ -317,15 +325,28 @@ def report(
     return "\n".join(lines)
 
 
-def _in_child(job: str, images: int) -> dict:
-    """What this script prints for ``--job job`` run in a fresh Python process."""
+def _in_child(job: str, images: int, cache: Path | None = None) -> dict:
+    """What this script prints for ``--job job`` run in a fresh Python process (with the cache
+    folder ``cache``, if given)."""
+    env = dict(os.environ) if cache is None else {**os.environ, "SCENE3D_CACHE": str(cache)}
     child = subprocess.run(
         [sys.executable, __file__, "--job", job, "--images", str(images)],
         check=True,
         capture_output=True,
         text=True,
+        env=env,
     )
     return json.loads(child.stdout.strip().splitlines()[-1])
+
+
+def _without_scenes(folder: Path) -> Path:
+    """``folder``, a copy of scene3d's cache without its scene analyses and preparations."""
+    shutil.rmtree(folder, ignore_errors=True)
+    source = cache_dir()
+    if source is not None and source.is_dir():
+        shutil.copytree(source, folder, ignore=lambda at, names: ["scenes"] if Path(at) == source else [])
+    folder.mkdir(parents=True, exist_ok=True)
+    return folder
 
 
 def main() -> None:
@@ -354,6 +375,11 @@ def main() -> None:
                     f"round {round_number + 1}: {name}, {workers} worker(s): {run['rate_per_s']:.2f}/s",
                     file=sys.stderr,
                 )
+        with tempfile.TemporaryDirectory(prefix="bench_cache_") as scratch:
+            run = _in_child("3d:1", args.images, _without_scenes(Path(scratch) / "cache"))
+        runs.setdefault("3D-1-new-scenes", []).append(run)
+        started = run["startup_s"]
+        print(f"round {round_number + 1}: 3D on new scenes: start-up {started:.2f} s", file=sys.stderr)
     results = {key: median_of(values) for key, values in runs.items()}
     scaling, own_scaling = machine_scaling(), composite_scaling()
     ceilings = _in_child("ceilings", args.images)
