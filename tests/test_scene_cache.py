@@ -13,7 +13,7 @@ import pytest
 import shapely
 from scipy.spatial import cKDTree
 
-from scene3d.io import analyses, catalog
+from scene3d.io import analyses, cache, catalog
 from scene3d.io.analyses import analysed_scene, prepared_scene
 from scene3d.io.cache import cached_record, decode_record, encode_record, record_digest
 from scene3d.io.files import json_bytes
@@ -160,3 +160,24 @@ def test_a_changed_scene_or_code_is_not_answered_from_an_old_entry(
     assert len(list((tmp_path / "scenes").iterdir())) == 2
     analysed_scene(kitchen)
     assert len(list((tmp_path / "scenes").iterdir())) == 3
+
+
+def test_a_compressed_entry_is_not_unpacked(tmp_path: Path, monkeypatch) -> None:
+    """A small file that would unpack to far more (a zip bomb) is computed again, not read."""
+    monkeypatch.setenv("SCENE3D_CACHE", str(tmp_path))
+    entry = tmp_path / "records" / f"{'z' * 64}.npz"
+    entry.parent.mkdir(parents=True)
+    np.savez_compressed(
+        entry, **encode_record(_Leaf(np.zeros(10**6, np.uint8), np.float32(1.0), _Colour.RED))
+    )
+    fresh = _Leaf(np.ones(3, np.uint8), np.float32(2.0), _Colour.RED)
+    assert cached_record("records", "z" * 64, lambda: fresh, _CLASSES).scale == np.float32(2.0)
+    assert cached_record("records", "z" * 64, lambda: pytest.fail("a miss"), _CLASSES).scale == 2.0
+
+
+def test_an_entry_too_large_to_read_back_is_not_written(tmp_path: Path, monkeypatch) -> None:
+    monkeypatch.setenv("SCENE3D_CACHE", str(tmp_path))
+    monkeypatch.setattr(cache, "MAX_ENTRY_BYTES", 1000)
+    cached_record("records", "b" * 64, lambda: np.zeros(2000, np.uint8), ())
+    cached_record("records", "s" * 64, lambda: np.zeros(10, np.uint8), ())
+    assert [p.name[0] for p in (tmp_path / "records").iterdir()] == ["s"]

@@ -21,6 +21,7 @@ import hashlib
 import io
 import json
 import os
+import zipfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -56,8 +57,10 @@ def cache_key(*parts: bytes | str) -> str:
     return digest.hexdigest()
 
 
-MAX_ENTRY_BYTES = 1 << 26
-"""Largest cache entry read (64 MiB); a larger file is taken for damage and replaced."""
+MAX_ENTRY_BYTES = 1 << 27
+"""Largest cache entry written or read (128 MiB, its arrays uncompressed as written); a larger
+file, or one with compressed members (a small file can unpack to gigabytes), is taken for damage
+and replaced."""
 
 
 def _read_entry(path: Path | None) -> dict[str, np.ndarray] | None:
@@ -66,8 +69,13 @@ def _read_entry(path: Path | None) -> dict[str, np.ndarray] | None:
         return None
     try:
         if path.is_file() and path.stat().st_size <= MAX_ENTRY_BYTES:
-            with np.load(path, allow_pickle=False) as entry:
-                return {name: entry[name] for name in entry.files}
+            with zipfile.ZipFile(path) as archive:  # as written: arrays stored, not compressed
+                members = archive.infolist()
+            if all(m.compress_type == zipfile.ZIP_STORED for m in members) and (
+                sum(m.file_size for m in members) <= MAX_ENTRY_BYTES
+            ):
+                with np.load(path, allow_pickle=False) as entry:
+                    return {name: entry[name] for name in entry.files}
     except Exception:  # unreadable in any way (permissions, damage, odd dtypes): computed again
         pass
     return None
@@ -80,6 +88,8 @@ def _write_entry(path: Path | None, arrays: dict[str, np.ndarray], limit_bytes: 
         return
     buffer = io.BytesIO()
     np.savez(buffer, **{name: np.asarray(array) for name, array in arrays.items()})
+    if buffer.tell() > MAX_ENTRY_BYTES:  # it would never be read back
+        return
     with contextlib.suppress(JobError, OSError):  # an unwritable cache costs time, never the result
         write_bytes_atomic(path, buffer.getvalue())
         if limit_bytes is not None:
