@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 import shapely
+from scipy import ndimage
 from scipy.spatial import cKDTree
 from shapely.geometry import Polygon
 
@@ -124,15 +125,15 @@ def upright_pose(surface: PlaneCoordinates, base_uv_m: np.ndarray, yaw_rad: floa
 
 
 @dataclass(frozen=True, eq=False)
-class _Obstacles:
+class PlaneObstacles:
     """Scene points above one surface: a k-d tree over their plane coordinates and heights."""
 
     tree: cKDTree | None
     heights_m: np.ndarray
 
-    def moved(self, to_uv: Callable[[np.ndarray], np.ndarray]) -> _Obstacles:
+    def moved(self, to_uv: Callable[[np.ndarray], np.ndarray]) -> PlaneObstacles:
         """The same points in other coordinates of the plane (``to_uv`` maps (N, 2) to them)."""
-        return self if self.tree is None else _Obstacles(_tree(to_uv(self.tree.data)), self.heights_m)
+        return self if self.tree is None else PlaneObstacles(_tree(to_uv(self.tree.data)), self.heights_m)
 
     def blocks(self, uv_m: np.ndarray, radius_m: float, height_m: float) -> bool:
         """Whether a point lower than ``height_m`` lies within ``radius_m`` of ``uv_m``."""
@@ -152,12 +153,12 @@ class _Obstacles:
         return lowest
 
 
-def _obstacles(points_m: np.ndarray, surface: SupportSurface, clearance_m: float) -> _Obstacles:
+def _obstacles(points_m: np.ndarray, surface: SupportSurface, clearance_m: float) -> PlaneObstacles:
     heights = surface.height_m(points_m)
     above = heights > clearance_m
     if not np.any(above):
-        return _Obstacles(None, np.zeros(0))
-    return _Obstacles(_tree(surface.to_plane_uv(points_m[above])), heights[above])
+        return PlaneObstacles(None, np.zeros(0))
+    return PlaneObstacles(_tree(surface.to_plane_uv(points_m[above])), heights[above])
 
 
 def _tree(uv_m: np.ndarray) -> cKDTree | None:
@@ -167,7 +168,7 @@ def _tree(uv_m: np.ndarray) -> cKDTree | None:
 
 
 @dataclass(frozen=True, eq=False)
-class _SupportCells:
+class SupportCells:
     """The cells base centres are drawn from by area (see PlacementSpace.supported_cells).
 
     Attributes:
@@ -180,7 +181,7 @@ class _SupportCells:
         near_outline: (K,) whether any point of the cell may lie on the plane's visible
             outline (its centre within CELL_REACH_M of it).
         lowest_obstacle_m: per plane (by its first surface's index), the lowest obstacle in
-            each cell of its grid (see _Obstacles.lowest_by_cell).
+            each cell of its grid (see PlaneObstacles.lowest_by_cell).
     """
 
     centres_uv_m: np.ndarray
@@ -193,23 +194,23 @@ class _SupportCells:
 
 
 @dataclass(frozen=True, eq=False)
-class _PlaneEvidence:
+class PlaneEvidence:
     """What the depth shows about one plane: where it is seen through, and where it is hidden
     behind something standing on it (k-d trees over plane coordinates, or None)."""
 
     see_through: cKDTree | None
     hidden: cKDTree | None
 
-    def moved(self, to_uv: Callable[[np.ndarray], np.ndarray]) -> _PlaneEvidence:
+    def moved(self, to_uv: Callable[[np.ndarray], np.ndarray]) -> PlaneEvidence:
         """The same evidence in other coordinates of the plane (``to_uv`` maps (N, 2) to them)."""
-        return _PlaneEvidence(
+        return PlaneEvidence(
             *(None if t is None else _tree(to_uv(t.data)) for t in (self.see_through, self.hidden))
         )
 
 
 def _plane_evidence(
     rays: np.ndarray, points_m: np.ndarray, surface: SupportSurface, hull: Polygon, clearance_m: float
-) -> _PlaneEvidence:
+) -> PlaneEvidence:
     """Crossings of the pixel rays (N, 3; z = 1) of the readings ``points_m`` (N, 3) with the
     plane, within 0.5 m of ``hull``. "See-through" where the scene is seen more than the noise
     tolerance beyond the plane: no support there. "Hidden" where the pixel sees a point above
@@ -228,7 +229,7 @@ def _plane_evidence(
     foot_inside = np.zeros(len(points_m), bool)
     foot_inside[above] = _inside(hull, surface.to_plane_uv(points_m[above]), np.ones(len(above), bool))
     hidden = _inside(hull, crossing_uv, foot_inside)
-    return _PlaneEvidence(_tree(crossing_uv[beyond]), _tree(crossing_uv[hidden]))
+    return PlaneEvidence(_tree(crossing_uv[beyond]), _tree(crossing_uv[hidden]))
 
 
 def _inside(polygon: shapely.Geometry, uv_m: np.ndarray, among: np.ndarray) -> np.ndarray:
@@ -273,12 +274,12 @@ class PlacementSpace:
     focal_px: float
     pixel_indices: tuple[np.ndarray, ...]
     pixel_uv_m: tuple[np.ndarray, ...]
-    obstacles: tuple[_Obstacles, ...]
+    obstacles: tuple[PlaneObstacles, ...]
     same_plane: tuple[tuple[int, ...], ...]
     outline: tuple[shapely.Geometry, ...]
     hull: tuple[Polygon, ...]
-    evidence: tuple[_PlaneEvidence, ...]
-    cells_by_gap: dict[float, _SupportCells] = field(default_factory=dict, repr=False)
+    evidence: tuple[PlaneEvidence, ...]
+    cells_by_gap: dict[float, SupportCells] = field(default_factory=dict, repr=False)
 
     @functools.cached_property
     def pixel_offsets(self) -> np.ndarray:
@@ -292,7 +293,7 @@ class PlacementSpace:
         orders = [np.argsort(uv[:, 0], kind="stable") for uv in self.pixel_uv_m]
         return tuple((order, uv[order, 0]) for order, uv in zip(orders, self.pixel_uv_m, strict=True))
 
-    def supported_cells(self, gap_m: float) -> _SupportCells:
+    def supported_cells(self, gap_m: float) -> SupportCells:
         """Where a base centre can be supported, for drawing positions by area: the
         SUPPORT_CELL_M squares tiling each plane's hull whose centre is supported (see support;
         ``gap_m`` as there), each with its clearance: about how far (metres) support reaches
@@ -314,7 +315,7 @@ class PlacementSpace:
                 supported = shapely.contains_xy(hull, grid[:, 0], grid[:, 1])
                 supported[supported] = self._support_of(index, grid[supported], gap_m)[1]
                 cells = np.pad(supported.reshape(len(v), len(u)), 1).astype(np.uint8)
-                distance = cv2.distanceTransform(cells, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)[1:-1, 1:-1]
+                distance = ndimage.distance_transform_edt(cells)[1:-1, 1:-1]  # exact, and the same each run
                 clearances.append((distance.ravel()[supported] - 0.5) * SUPPORT_CELL_M)
                 see_through = self.evidence[index].see_through
                 seen_past.append(
@@ -329,7 +330,7 @@ class PlacementSpace:
                 near_outline.append(
                     shapely.dwithin(self.outline[index], shapely.points(grid[supported]), CELL_REACH_M)
                 )
-            self.cells_by_gap[gap_m] = _SupportCells(
+            self.cells_by_gap[gap_m] = SupportCells(
                 np.concatenate(centres),
                 np.concatenate(owners),
                 np.concatenate(clearances),
@@ -404,7 +405,7 @@ def _same_plane(a: SupportSurface, b: SupportSurface) -> bool:
     return abs(a.offset_m - b.offset_m) < 1e-3 and float(a.normal @ b.normal) > np.cos(np.radians(0.1))
 
 
-PLACEMENT_RECORDS = (PlacementSpace, _Obstacles, _PlaneEvidence, _SupportCells)
+PLACEMENT_RECORDS = (PlacementSpace, PlaneObstacles, PlaneEvidence, SupportCells)
 """The dataclasses a PlacementSpace is made of (for keeping one, see scene3d.io.cache)."""
 
 
@@ -429,8 +430,8 @@ def placement_space(
     groups = tuple(tuple(j for j, other in enumerate(surfaces) if _same_plane(s, other)) for s in surfaces)
     outlines: list[shapely.Geometry] = []
     hulls: list[Polygon] = []
-    evidence: list[_PlaneEvidence] = []
-    obstacles: list[_Obstacles] = []
+    evidence: list[PlaneEvidence] = []
+    obstacles: list[PlaneObstacles] = []
     for index, surface in enumerate(surfaces):
         outline = shapely.union_all([_outline_on(surface, surfaces[j]) for j in groups[index]])
         shapely.prepare(outline)

@@ -14,6 +14,11 @@ from scene3d.library import mug
 from scene3d.objects import ObjectAsset
 
 
+def _own_key(entry: Path) -> np.ndarray:
+    """The key member of a cache entry named ``entry`` (so a tampered entry passes as its own)."""
+    return np.frombuffer(entry.stem.encode(), np.uint8)
+
+
 def _poses(asset: ObjectAsset) -> list[tuple[np.ndarray, float]]:
     return [(p.transform, p.probability) for p in asset.resting_poses]
 
@@ -91,7 +96,7 @@ def test_a_tampered_entry_of_the_right_layout_is_not_believed(cache: Path) -> No
         (np.tile(np.eye(4), (2, 1, 1)), np.array([7.0, 0.5])),
         (np.eye(4), np.array([1.0])),
     ):
-        np.savez(entry, transforms=transforms, probabilities=probabilities)
+        np.savez(entry, transforms=transforms, probabilities=probabilities, key=_own_key(entry))
         again = _poses(mug(0))
         assert len(again) == len(computed)
         for (a, pa), (b, pb) in zip(again, computed, strict=True):
@@ -133,7 +138,7 @@ def test_implausible_cached_poses_are_searched_again(cache: Path, damage: str) -
         transforms = transforms.astype(np.float16)
     else:
         probabilities[:] = 0.0
-    np.savez(entry, transforms=transforms, probabilities=probabilities)
+    np.savez(entry, transforms=transforms, probabilities=probabilities, key=_own_key(entry))
     again = _poses(mug(0))
     assert [p for _, p in again] == [p for _, p in computed]
     assert all(np.array_equal(a, b) for (a, _), (b, _) in zip(again, computed, strict=True))

@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -13,11 +15,12 @@ import pytest
 import shapely
 from scipy.spatial import cKDTree
 
+from scene3d.geometry import analyse_scene
 from scene3d.io import analyses, cache, catalog
 from scene3d.io.analyses import analysed_scene, prepared_scene
 from scene3d.io.cache import cached_record, decode_record, encode_record, record_digest
 from scene3d.io.files import json_bytes
-from scene3d.pipeline import CompositeParams, make_composite
+from scene3d.pipeline import CompositeParams, make_composite, prepare_scene
 from scene3d.scene import Scene
 from scene3d.writers.dataset import DatasetSpec, encode_image
 
@@ -131,7 +134,10 @@ def test_a_cached_analysis_and_preparation_make_the_same_composite(
     assets = catalog.load_objects(["soda_can", "mug", "bowl"])
     spec = DatasetSpec.for_assets(assets, (kitchen.scene_id,))
     made = []
-    for _ in range(2):  # computed, then read back
+    for attempt in range(2):  # computed, then read back
+        if attempt == 1:
+            monkeypatch.setattr(analyses, "analyse_scene", lambda *a: pytest.fail("analysed again"))
+            monkeypatch.setattr(analyses, "prepare_scene", lambda *a: pytest.fail("prepared again"))
         geometry = analysed_scene(kitchen)
         preparation = prepared_scene(kitchen, geometry, params)
         assert preparation.space.surfaces is geometry.targets
@@ -139,10 +145,10 @@ def test_a_cached_analysis_and_preparation_make_the_same_composite(
             kitchen, geometry, assets, 4, np.random.default_rng(5), renderer, None, params, preparation
         )
         made.append(
-            (record_digest(geometry), record_digest(preparation), encode_image(0, composite, [0, 5], spec))
+            (encode_record(geometry), encode_record(preparation), encode_image(0, composite, [0, 5], spec))
         )
     assert len(list((tmp_path / "scenes").iterdir())) == 2
-    assert made[0][:2] == made[1][:2]
+    assert _same(made[0][0], made[1][0]) and _same(made[0][1], made[1][1])
     assert made[0][2].files == made[1][2].files
     assert json_bytes(made[0][2].record) == json_bytes(made[1][2].record)
 
@@ -181,3 +187,144 @@ def test_an_entry_too_large_to_read_back_is_not_written(tmp_path: Path, monkeypa
     cached_record("records", "b" * 64, lambda: np.zeros(2000, np.uint8), ())
     cached_record("records", "s" * 64, lambda: np.zeros(10, np.uint8), ())
     assert [p.name[0] for p in (tmp_path / "records").iterdir()] == ["s"]
+
+
+def test_an_entry_under_another_name_is_not_believed(tmp_path: Path, monkeypatch) -> None:
+    """Entries renamed or copied over each other (the kitchen's analysis under the office's key)
+    hold their own key, so each is computed again."""
+    monkeypatch.setenv("SCENE3D_CACHE", str(tmp_path))
+    one = cached_record("records", "1" * 64, lambda: _Leaf(np.zeros(1), np.float32(1), _Colour.RED), _CLASSES)
+    cached_record("records", "2" * 64, lambda: _Leaf(np.zeros(1), np.float32(2), _Colour.RED), _CLASSES)
+    folder = tmp_path / "records"
+    (folder / f"{'2' * 64}.npz").replace(folder / f"{'1' * 64}.npz")
+    again = cached_record(
+        "records", "1" * 64, lambda: _Leaf(np.zeros(1), np.float32(1), _Colour.RED), _CLASSES
+    )
+    assert again.scale == one.scale == np.float32(1)
+
+
+def test_a_linked_folder_or_entry_never_reaches_outside_the_cache(tmp_path: Path, monkeypatch) -> None:
+    """A namespace folder that is a link is not used (pruning there deleted files outside);
+    a read does not touch a linked entry's target."""
+    cache_folder, victim = tmp_path / "cache", tmp_path / "victim"
+    victim.mkdir()
+    old = victim / f"{'0' * 64}.npz"
+    old.write_bytes(b"x" * 5000)
+    os.utime(old, (0, 0))
+    cache_folder.mkdir()
+    (cache_folder / "bounded").symlink_to(victim)
+    monkeypatch.setenv("SCENE3D_CACHE", str(cache_folder))
+    assert cached_record("bounded", "a" * 64, lambda: np.zeros(3), (), limit_bytes=10).shape == (3,)
+    assert sorted(p.name for p in victim.iterdir()) == [old.name]
+    elsewhere = tmp_path / "elsewhere.npz"
+    cached_record("plain", "b" * 64, lambda: np.zeros(3), ())
+    (cache_folder / "plain" / f"{'b' * 64}.npz").replace(elsewhere)
+    os.utime(elsewhere, (0, 0))
+    (cache_folder / "plain" / f"{'b' * 64}.npz").symlink_to(elsewhere)
+    cached_record("plain", "b" * 64, lambda: np.zeros(3), ())
+    assert elsewhere.stat().st_mtime == 0
+
+
+def test_one_array_named_by_many_nodes_is_decoded_once(monkeypatch) -> None:
+    """A record naming one large array as a thousand k-d trees (a small entry, hours of work
+    before) builds one tree."""
+    arrays = encode_record((cKDTree(np.zeros((4, 2))),))
+    record = json.loads(arrays["record"].tobytes())
+    record["v"] = record["v"] * 1000
+    arrays["record"] = np.frombuffer(json.dumps(record).encode(), np.uint8)
+    built = []
+    monkeypatch.setattr(cache, "cKDTree", lambda points, **options: built.append(1) or cKDTree(points))
+    trees = decode_record(arrays, ())
+    assert len(trees) == 1000 and len(built) == 1
+
+
+def _same(one: dict[str, np.ndarray], other: dict[str, np.ndarray]) -> bool:
+    """Whether two encoded records are the same to the bit."""
+    return list(one) == list(other) and all(
+        one[n].dtype == other[n].dtype
+        and one[n].shape == other[n].shape
+        and one[n].tobytes() == other[n].tobytes()
+        for n in one
+    )
+
+
+def test_a_preparation_is_the_same_to_the_bit_run_after_run(kitchen: Scene) -> None:
+    """The fifth hostile pass's flaky test: OpenCV's precise distance transform, under the
+    supported cells' clearances, gave two answers for the same cells now and then (clearances
+    2e-6 apart); they now come from scipy's exact transform."""
+    geometry = analyse_scene(kitchen)
+    first = encode_record(prepare_scene(kitchen, geometry, CompositeParams()))
+    for _ in range(5):
+        assert _same(encode_record(prepare_scene(kitchen, geometry, CompositeParams())), first)
+
+
+def _tampered_geometry(geometry, how: str):
+    surface = geometry.surfaces[0]
+    if how == "mask as uint8":
+        surface = dataclasses.replace(surface, mask=surface.mask.astype(np.uint8))
+    elif how == "nan normal":
+        surface = dataclasses.replace(surface, normal=np.full(3, np.nan))
+    elif how == "gravity not unit":
+        return dataclasses.replace(geometry, gravity=dataclasses.replace(geometry.gravity, down=np.ones(3)))
+    elif how == "a target not among the surfaces":
+        return dataclasses.replace(geometry, targets=(dataclasses.replace(geometry.targets[0]),))
+    return dataclasses.replace(geometry, surfaces=(surface, *geometry.surfaces[1:]))
+
+
+def _tampered_preparation(prepared, how: str):
+    space = prepared.space
+    if how == "pixel index out of range":
+        space = dataclasses.replace(
+            space, pixel_indices=(space.pixel_indices[0] + 10**9, *space.pixel_indices[1:])
+        )
+    elif how == "float pixel indices":
+        space = dataclasses.replace(space, pixel_indices=tuple(i.astype(float) for i in space.pixel_indices))
+    elif how == "a point for an outline":
+        space = dataclasses.replace(space, outline=(shapely.Point(0, 0), *space.outline[1:]))
+    elif how == "occlusion as text":
+        occlusion = dataclasses.replace(
+            prepared.occlusion, surface_m=prepared.occlusion.surface_m.astype("U1")
+        )
+        return dataclasses.replace(prepared, occlusion=occlusion)
+    elif how == "no sensor profile":
+        return dataclasses.replace(prepared, sensor=None)
+    return dataclasses.replace(prepared, space=space)
+
+
+def _rewrite(entry: Path, value) -> None:
+    np.savez(entry, **encode_record(value), key=np.frombuffer(entry.stem.encode(), np.uint8))
+
+
+@pytest.mark.parametrize(
+    "how",
+    [
+        "mask as uint8",
+        "nan normal",
+        "gravity not unit",
+        "a target not among the surfaces",
+        "pixel index out of range",
+        "float pixel indices",
+        "a point for an outline",
+        "occlusion as text",
+        "no sensor profile",
+    ],
+)
+def test_a_tampered_scene_entry_of_the_right_layout_is_computed_again(
+    kitchen: Scene, tmp_path: Path, monkeypatch, how: str
+) -> None:
+    """The fifth hostile pass's entries: each was a traceback or a different dataset."""
+    monkeypatch.setenv("SCENE3D_CACHE", str(tmp_path))
+    params = CompositeParams()
+    geometry = analysed_scene(kitchen)
+    (geometry_entry,) = (tmp_path / "scenes").iterdir()
+    prepared = prepared_scene(kitchen, geometry, params)
+    (preparation_entry,) = set((tmp_path / "scenes").iterdir()) - {geometry_entry}
+    fresh = encode_record(geometry), encode_record(prepared)
+    if how in ("mask as uint8", "nan normal", "gravity not unit", "a target not among the surfaces"):
+        _rewrite(geometry_entry, _tampered_geometry(geometry, how))
+    else:
+        stripped = dataclasses.replace(prepared, space=dataclasses.replace(prepared.space, surfaces=()))
+        _rewrite(preparation_entry, _tampered_preparation(stripped, how))
+    again = analysed_scene(kitchen)
+    assert _same(encode_record(again), fresh[0])
+    assert _same(encode_record(prepared_scene(kitchen, again, params)), fresh[1])

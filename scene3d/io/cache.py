@@ -21,6 +21,7 @@ import hashlib
 import io
 import json
 import os
+import re
 import zipfile
 from collections.abc import Callable
 from pathlib import Path
@@ -33,7 +34,7 @@ from scipy.spatial import cKDTree
 from scene3d.errors import JobError
 from scene3d.io.files import write_bytes_atomic
 
-CACHE_VERSION = 1
+CACHE_VERSION = 2
 """Part of every key: raise it when a cached computation changes."""
 
 
@@ -63,31 +64,43 @@ file, or one with compressed members (a small file can unpack to gigabytes), is 
 and replaced."""
 
 
-def _read_entry(path: Path | None) -> dict[str, np.ndarray] | None:
-    """Every array of the entry at ``path``; None if there is none, or it cannot be read."""
+_KEY = "key"
+"""The entry holding an entry's own key (hex digits as uint8): a file renamed or copied over
+another entry's name is not believed."""
+
+
+def _read_entry(path: Path | None, key: str) -> dict[str, np.ndarray] | None:
+    """Every array of the entry at ``path`` (but its key); None if there is none, it cannot be
+    read, it is a symbolic link, or it was written for another key."""
     if path is None:
         return None
     try:
-        if path.is_file() and path.stat().st_size <= MAX_ENTRY_BYTES:
+        if not path.is_symlink() and path.is_file() and path.stat().st_size <= MAX_ENTRY_BYTES:
             with zipfile.ZipFile(path) as archive:  # as written: arrays stored, not compressed
                 members = archive.infolist()
             if all(m.compress_type == zipfile.ZIP_STORED for m in members) and (
                 sum(m.file_size for m in members) <= MAX_ENTRY_BYTES
             ):
                 with np.load(path, allow_pickle=False) as entry:
-                    return {name: entry[name] for name in entry.files}
+                    arrays = {name: entry[name] for name in entry.files}
+                if arrays.pop(_KEY, np.zeros(0, np.uint8)).tobytes() == key.encode():
+                    return arrays
     except Exception:  # unreadable in any way (permissions, damage, odd dtypes): computed again
         pass
     return None
 
 
-def _write_entry(path: Path | None, arrays: dict[str, np.ndarray], limit_bytes: int | None = None) -> None:
-    """Store ``arrays`` at ``path`` (if the cache is on and writable); with ``limit_bytes``, the
-    entries of its folder least recently used are then deleted until the folder holds no more."""
+def _write_entry(
+    path: Path | None, key: str, arrays: dict[str, np.ndarray], limit_bytes: int | None = None
+) -> None:
+    """Store ``arrays`` at ``path`` as the entry of ``key`` (if the cache is on and writable);
+    with ``limit_bytes``, the entries of its folder least recently used are then deleted until
+    the folder holds no more."""
     if path is None:
         return
     buffer = io.BytesIO()
-    np.savez(buffer, **{name: np.asarray(array) for name, array in arrays.items()})
+    stored = {name: np.asarray(array) for name, array in arrays.items()}
+    np.savez(buffer, **stored, **{_KEY: np.frombuffer(key.encode(), np.uint8)})
     if buffer.tell() > MAX_ENTRY_BYTES:  # it would never be read back
         return
     with contextlib.suppress(JobError, OSError):  # an unwritable cache costs time, never the result
@@ -98,9 +111,12 @@ def _write_entry(path: Path | None, arrays: dict[str, np.ndarray], limit_bytes: 
 
 def _prune(folder: Path, limit_bytes: int) -> None:
     """Delete the oldest entries (by modification time, which a read renews) of ``folder``
-    until its entries take at most ``limit_bytes``; other processes may delete them too."""
+    until its entries take at most ``limit_bytes``; other processes may delete them too. Only
+    files named as entries are counted or deleted (a link is deleted, never what it names)."""
     entries = []
     for path in folder.glob("*.npz"):
+        if not _ENTRY_NAME.fullmatch(path.name):
+            continue
         with contextlib.suppress(OSError):
             status = path.stat()
             entries.append((status.st_mtime_ns, status.st_size, path))
@@ -113,9 +129,21 @@ def _prune(folder: Path, limit_bytes: int) -> None:
         total -= size
 
 
+_ENTRY_NAME = re.compile(r"[0-9a-f]{64}\.npz")
+
+
 def _entry_path(namespace: str, key: str) -> Path | None:
+    """Where the entry of ``key`` lives; None when the cache is off, or the namespace's folder
+    is a symbolic link (writing and pruning there could reach outside the cache)."""
     folder = cache_dir()
-    return None if folder is None else folder / namespace / f"{key}.npz"
+    if folder is None:
+        return None
+    try:
+        if (folder / namespace).is_symlink():
+            return None
+    except OSError:  # a folder that cannot be looked into (a path too long): no cache
+        return None
+    return folder / namespace / f"{key}.npz"
 
 
 def cached_arrays(
@@ -129,7 +157,7 @@ def cached_arrays(
     entry holds exactly those names and ``valid`` accepts them (shapes, finiteness), else
     computed and stored there."""
     path = _entry_path(namespace, key)
-    found = _read_entry(path)
+    found = _read_entry(path, key)
     if found is not None and set(found) == set(names):
         try:
             if valid(found):
@@ -137,7 +165,7 @@ def cached_arrays(
         except Exception:  # values valid() cannot even look at: computed again
             pass
     arrays = compute()
-    _write_entry(path, {name: arrays[name] for name in names})
+    _write_entry(path, key, {name: arrays[name] for name in names})
     return arrays
 
 
@@ -213,6 +241,7 @@ def decode_record(arrays: dict[str, np.ndarray], classes: tuple[type, ...]) -> A
     entry that does not decode."""
     known = {cls.__qualname__: cls for cls in classes}
     records: dict[Any, Any] = {}
+    built: dict[tuple[str, Any], Any] = {}
 
     def array(name: Any) -> np.ndarray:
         if not isinstance(name, str) or name == _RECORD or name not in arrays:
@@ -238,12 +267,16 @@ def decode_record(arrays: dict[str, np.ndarray], classes: tuple[type, ...]) -> A
             return {"tuple": tuple, "list": list}[tag](value(i) for i in inner)
         if tag == "dict":
             return {value(k): value(v) for k, v in inner}
-        if tag == "kdtree":
-            return cKDTree(array(inner), balanced_tree=False)
-        if tag == "geometry":
-            geometry = shapely.from_wkb(array(inner).tobytes())
-            shapely.prepare(geometry)
-            return geometry
+        if tag in ("kdtree", "geometry"):  # built once per array: the work stays within the entry's size
+            if (tag, inner) not in built:
+                built[tag, inner] = (
+                    cKDTree(array(inner), balanced_tree=False)
+                    if tag == "kdtree"
+                    else shapely.from_wkb(array(inner).tobytes())
+                )
+                if tag == "geometry":
+                    shapely.prepare(built[tag, inner])
+            return built[tag, inner]
         if tag == "class":
             record = kind(item.get("n"))(**{name: value(v) for name, v in inner.items()})
             records[item.get("i")] = record
@@ -272,16 +305,16 @@ def cached_record(
     value, else computed and stored there. ``limit_bytes`` bounds the namespace's folder: the
     entries least recently used go first."""
     path = _entry_path(namespace, key)
-    found = _read_entry(path)
+    found = _read_entry(path, key)
     if found is not None:
         try:
             value = decode_record(found, classes)
             if valid(value):
-                with contextlib.suppress(OSError):  # marks the entry used, for _prune
-                    os.utime(path)
+                with contextlib.suppress(OSError, NotImplementedError):  # marks it used, for _prune
+                    os.utime(path, follow_symlinks=False)
                 return value
         except Exception:  # a damaged or foreign entry, whatever it raises: computed again
             pass
     value = compute()
-    _write_entry(path, encode_record(value), limit_bytes)
+    _write_entry(path, key, encode_record(value), limit_bytes)
     return value
