@@ -29,11 +29,10 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import cv2
 import numpy as np
-import open3d as o3d
 import shapely
 from shapely.geometry import Polygon
 
@@ -67,6 +66,9 @@ from scene3d.placement import Placement, choose_rest, cylinders_meet, disc_point
 from scene3d.render import Lighting, Renderer, render_objects
 from scene3d.scene import Scene
 from scene3d.sensor import DepthSensor, measure_depth_sensor, reading_tolerance_m
+
+if TYPE_CHECKING:
+    import open3d as o3d
 
 
 class Frame(Protocol):
@@ -111,6 +113,8 @@ class Sequence:
 
 
 def _rgbd(scene: Scene, max_depth_m: float) -> o3d.geometry.RGBDImage:
+    import open3d as o3d
+
     colour = o3d.geometry.Image(np.ascontiguousarray(scene.rgb))
     depth = o3d.geometry.Image(np.ascontiguousarray(scene.depth_m))
     return o3d.geometry.RGBDImage.create_from_color_and_depth(
@@ -121,7 +125,10 @@ def _rgbd(scene: Scene, max_depth_m: float) -> o3d.geometry.RGBDImage:
 def odometry_poses(frames: list, max_depth_m: float = 4.0) -> np.ndarray:
     """World-from-camera poses (N, 4, 4) chained from Open3D's RGB-D odometry (hybrid
     photometric and geometric terms) between consecutive frames; the world is frame 0's camera.
-    InputError naming the frame where odometry fails."""
+    InputError naming the frame where odometry fails. Open3D is imported only when odometry
+    runs (about half a second of start-up that the other commands need not pay)."""
+    import open3d as o3d
+
     poses = [np.eye(4)]
     previous = frames[0].load()
     k = previous.intrinsics

@@ -18,7 +18,6 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-import open3d
 import scipy
 import shapely
 from scipy.spatial import cKDTree
@@ -52,7 +51,7 @@ def code_digest() -> str:
     package = Path(__file__).resolve().parents[1]
     for path in sorted(package.rglob("*.py")):
         digest.update(path.relative_to(package).as_posix().encode() + b"\0" + path.read_bytes() + b"\0")
-    for library in (np, scipy, shapely, open3d, cv2):
+    for library in (np, scipy, shapely, cv2):  # what the analysis and preparation call
         digest.update(f"{library.__name__} {library.__version__}\n".encode())
     return digest.hexdigest()
 
