@@ -48,14 +48,23 @@ class Annotation:
     translation_m: np.ndarray
 
 
+def mask_region(mask: np.ndarray) -> tuple[slice, slice] | None:
+    """The rows and columns of the tight box of a boolean mask (H, W, ...), None if it is empty."""
+    rows = np.flatnonzero(mask.any(axis=1))
+    if rows.size == 0:
+        return None
+    cols = np.flatnonzero(mask.any(axis=0))
+    return slice(int(rows[0]), int(rows[-1]) + 1), slice(int(cols[0]), int(cols[-1]) + 1)
+
+
 def tight_box(mask: np.ndarray, offset_xy: tuple[int, int] = (0, 0)) -> tuple[int, int, int, int]:
     """Tight (x, y, w, h) box of a non-empty boolean mask, shifted by ``-offset_xy``."""
-    rows = np.flatnonzero(mask.any(axis=1))
-    cols = np.flatnonzero(mask.any(axis=0))
-    if rows.size == 0:
+    region = mask_region(mask)
+    if region is None:
         raise ValueError("tight_box of an empty mask")
-    x0, y0 = int(cols[0]) - offset_xy[0], int(rows[0]) - offset_xy[1]
-    return x0, y0, int(cols[-1] - cols[0] + 1), int(rows[-1] - rows[0] + 1)
+    rows, cols = region
+    x0, y0 = cols.start - offset_xy[0], rows.start - offset_xy[1]
+    return x0, y0, cols.stop - cols.start, rows.stop - rows.start
 
 
 def image_part(box_xywh: tuple[int, int, int, int], image_shape: tuple[int, ...]) -> tuple[slice, slice]:

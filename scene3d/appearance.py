@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from scene3d.annotate import mask_region
 from scene3d.compose import Layer, grown
 from scene3d.placement import Placement, PlacementSpace
 
@@ -270,9 +271,7 @@ def match_sensor(
                 unpremultiplied = premultiplied / np.maximum(alpha, 1e-4)[..., None]
                 rgb = np.clip(np.where(alpha[..., None] > 1e-4, unpremultiplied, rgb), 0.0, 1.0)
         if params.noise and profile.noise_sigma > 0:
-            rows = np.flatnonzero(mine.any(axis=1))
-            cols = np.flatnonzero(mine.any(axis=0))
-            box = (slice(rows[0], rows[-1] + 1), slice(cols[0], cols[-1] + 1))
+            box = mask_region(mine)
             rgb = rgb.copy()
             noise = rng.normal(0.0, profile.noise_sigma, (*rgb[box].shape[:2], 1)).astype(np.float32)
             rgb[box] = np.clip(rgb[box] + noise, 0.0, 1.0)

@@ -18,6 +18,7 @@ from typing import Protocol
 import cv2
 import numpy as np
 
+from scene3d.annotate import mask_region
 from scene3d.scene import NO_READING
 from scene3d.sensor import fill_depth_holes, reading_tolerance_m
 
@@ -197,9 +198,9 @@ def _inside_ramp(instances: np.ndarray, width_px: float) -> np.ndarray:
     the whole image."""
     ramp = np.zeros(instances.shape, np.float32)
     visible = instances > 0
-    rows, cols = np.flatnonzero(visible.any(axis=1)), np.flatnonzero(visible.any(axis=0))
-    if rows.size:
-        box = grown((slice(rows[0], rows[-1] + 1), slice(cols[0], cols[-1] + 1)), 1, instances.shape)
+    region = mask_region(visible)
+    if region is not None:
+        box = grown(region, 1, instances.shape)
         distance = cv2.distanceTransform(visible[box].astype(np.uint8), cv2.DIST_L2, 5)
         ramp[box] = np.clip(distance / width_px, 0.0, 1.0)
     return ramp

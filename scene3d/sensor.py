@@ -20,6 +20,7 @@ import cv2
 import numpy as np
 from scipy import ndimage
 
+from scene3d.annotate import mask_region
 from scene3d.camera import Intrinsics
 from scene3d.scene import NO_READING
 
@@ -204,13 +205,13 @@ def simulate_readings(
     readings, with each visible object pixel, ``objects`` (H, W) bool, at its exact rendered
     depth) with the object pixels given noise, quantisation and dropouts (grazing angles,
     silhouette edges), and the background in each object's projector shadow dropped."""
-    if not objects.any():
+    region = mask_region(objects)
+    if region is None:
         return exact_depth_m
     height, width = objects.shape
-    rows, cols = np.flatnonzero(objects.any(axis=1)), np.flatnonzero(objects.any(axis=0))
-    pad = 10
-    top, bottom = max(rows[0] - pad, 0), min(rows[-1] + pad + 1, height)
-    left, right = max(cols[0] - pad, 0), min(cols[-1] + pad + 1, width)
+    (rows, cols), pad = region, 10
+    top, bottom = max(rows.start - pad, 0), min(rows.stop + pad, height)
+    left, right = max(cols.start - pad, 0), min(cols.stop + pad, width)
     depth = exact_depth_m.copy()
     window = depth[top:bottom, left:right]
     mine = objects[top:bottom, left:right]
