@@ -15,7 +15,7 @@ import os
 import signal
 import sys
 import threading
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import NoReturn
 
@@ -25,13 +25,30 @@ from scene3d import __version__
 from scene3d.baseline.compare import compare
 from scene3d.baseline.paste import PAPER_VARIANTS, Variant, parse_variant
 from scene3d.compose import BLENDERS, HolePolicy
-from scene3d.detection.params import MODELS, AugmentParams, TrainParams
-from scene3d.errors import STOP_SIGNALS, InputError, Interrupted, JobError, Scene3dError, excerpt, one_line
+from scene3d.detection.params import MAX_LR, MODELS, AugmentParams, TrainParams
+from scene3d.errors import (
+    STOP_SIGNALS,
+    InputError,
+    Interrupted,
+    JobError,
+    Scene3dError,
+    UnwritableError,
+    excerpt,
+    one_line,
+)
 from scene3d.io import catalog, nyu_labeled
 from scene3d.io.analyses import analysed_scene
+from scene3d.io.bop_models import import_bop_models, parse_ids
 from scene3d.io.cache import cache_dir
 from scene3d.io.fetch import NYU_LABELED_URL, download
-from scene3d.io.files import check_apart, check_output_dir, json_bytes, staged_dir, write_member
+from scene3d.io.files import (
+    check_apart,
+    check_output_dir,
+    json_bytes,
+    numbered_output,
+    staged_dir,
+    write_member,
+)
 from scene3d.io.images import encode_png
 from scene3d.io.names import is_name
 from scene3d.io.nyu_raw import read_nyu_raw
@@ -40,6 +57,8 @@ from scene3d.io.sunrgbd import frame_folders, frame_scene_id, read_sunrgbd_frame
 from scene3d.io.tum import TUM_INTRINSICS, read_tum_pair, read_tum_sequence
 from scene3d.jobs.engines import ENGINES
 from scene3d.jobs.generate import (
+    MAX_IMAGES,
+    MAX_WORKERS,
     JobConfig,
     expand_scenes,
     generate,
@@ -78,9 +97,24 @@ def _path(text: str) -> Path:
 
 def _size(text: str) -> tuple[int, int]:
     parts = text.lower().split("x")
-    if len(parts) != 2 or not all(p.isdigit() and int(p) >= 16 for p in parts):
-        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT of at least 16x16 pixels, got {text!r}")
-    return int(parts[0]), int(parts[1])
+    if len(parts) != 2 or not all(p.isascii() and p.isdigit() and len(p) <= 9 for p in parts):
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT in pixels, got {excerpt(text)}")
+    return int(parts[0]), int(parts[1])  # bounded by TrainParams.validate, as in YAML
+
+
+def _bounded_int(low: int, high: int) -> Callable[[str], int]:
+    """An argparse type: an integer from ``low`` to ``high``, the bounds said in the message."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {excerpt(text)}") from None
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(f"must be {low}-{high}, got {excerpt(text)}")
+        return value
+
+    return parse
 
 
 def _positive_metres(text: str) -> float:
@@ -166,6 +200,13 @@ def _add_composite_options(parser: argparse.ArgumentParser) -> None:
         help="do not match the background's blur and noise",
     )
     parser.add_argument(
+        "--no-scene-occlusion",
+        action="store_false",
+        dest="scene_occlusion",
+        default=None,
+        help="draw the objects over the scene wherever they stand (they still hide one another)",
+    )
+    parser.add_argument(
         "--no-sensor-depth",
         action="store_false",
         dest="sensor_depth",
@@ -199,6 +240,7 @@ _COMPOSITE_KEYS = (
     "positions",
     "colour_match",
     "hole_policy",
+    "scene_occlusion",
     "min_visib_fract",
     "max_overlap",
     "shadow_strength",
@@ -209,6 +251,16 @@ _COMPOSITE_KEYS = (
     "method",
     "seed",
 )
+
+
+_DEFAULT_OUT_HELP = (
+    "output folder (must not exist, or be empty; default: a new numbered folder out/{0}-NNN "
+    "in the current folder)"
+)
+DEFAULT_OUT_PARENT = Path("out")
+"""Where place, compare, generate and sequence write when given no --out (out/COMMAND-NNN)."""
+NUMBERED_OUTPUTS = ("place", "compare", "generate", "sequence")
+"""The commands whose --out is optional."""
 
 
 def _add_place(commands) -> None:
@@ -222,8 +274,10 @@ def _add_place(commands) -> None:
         help="comma-separated object names (see `scene3d objects list`); a built-in base name such as "
         "soda_can means all its texture variants (default soda_can)",
     )
-    place.add_argument("--images", type=_positive_int, default=1, help="composites to make (default 1)")
-    place.add_argument("--out", type=_path, required=True, help="output folder (must not exist, or be empty)")
+    place.add_argument(
+        "--images", type=_bounded_int(1, MAX_IMAGES), default=1, help="composites to make (default 1)"
+    )
+    place.add_argument("--out", type=_path, help=_DEFAULT_OUT_HELP.format("place"))
     place.add_argument(
         "--no-compare",
         action="store_false",
@@ -250,13 +304,13 @@ def _add_compare(commands) -> None:
         "compare", help="the 3D compositor against the paper's 2D baseline on one scene, with an HTML report"
     )
     compare.add_argument("--scene", required=True, help="scene id or scene folder")
-    compare.add_argument("--images", type=_positive_int, default=4, help="composites per method (default 4)")
+    compare.add_argument(
+        "--images", type=_bounded_int(1, MAX_IMAGES), default=4, help="composites per method (default 4)"
+    )
     compare.add_argument(
         "--assets", default="soda_can,mug,cereal_box,bowl,bottle", help="comma-separated object names"
     )
-    compare.add_argument(
-        "--out", type=_path, required=True, help="output folder (must not exist, or be empty)"
-    )
+    compare.add_argument("--out", type=_path, help=_DEFAULT_OUT_HELP.format("compare"))
     _add_variants_option(compare)
     _add_composite_options(compare)
     _add_renamed(compare, {"--objects": PER_IMAGE, "--n": IMAGES})
@@ -271,9 +325,11 @@ def _add_generate(commands) -> None:
         "--scenes", help="comma-separated scene ids, folders or patterns such as 'nyu_kitchen_*'"
     )
     generate.add_argument("--assets", help="comma-separated object names (default soda_can)")
-    generate.add_argument("--images", type=_positive_int, help="composites to make (default 1)")
-    generate.add_argument("--out", type=_path, required=True, help="output folder")
-    generate.add_argument("--workers", type=_positive_int, default=1, help="worker processes (default 1)")
+    generate.add_argument("--images", type=_bounded_int(1, MAX_IMAGES), help="composites to make (default 1)")
+    generate.add_argument("--out", type=_path, help=_DEFAULT_OUT_HELP.format("generate"))
+    generate.add_argument(
+        "--workers", type=_bounded_int(1, MAX_WORKERS), default=1, help="worker processes (default 1)"
+    )
     generate.add_argument(
         "--engine",
         choices=ENGINES,
@@ -296,10 +352,15 @@ def _add_train(commands) -> None:
     )
     train.add_argument("--out", type=_path, required=True, help="run folder: model.pt and training.json")
     train.add_argument(
-        "--iterations", type=_positive_int, default=defaults.iterations, help="batches to train on"
+        "--iterations", type=int, default=defaults.iterations, help="batches to train on (1-10^7)"
     )
-    train.add_argument("--batch", type=_positive_int, default=defaults.batch, help="images per batch")
-    train.add_argument("--lr", type=float, default=defaults.lr, help="AdamW learning rate (cosine decay)")
+    train.add_argument("--batch", type=int, default=defaults.batch, help="images per batch (1-256)")
+    train.add_argument(
+        "--lr",
+        type=float,
+        default=defaults.lr,
+        help=f"AdamW learning rate, at most {MAX_LR:g} (cosine decay)",
+    )
     train.add_argument("--seed", type=_seed, default=defaults.seed, help="seed of all training randomness")
     train.add_argument(
         "--model",
@@ -311,19 +372,24 @@ def _add_train(commands) -> None:
         "--init-weights",
         help="a torch weights file a torchvision detector starts from, where names and shapes fit",
     )
-    train.add_argument(
-        "--width", type=_positive_int, default=defaults.width, help="CenterNet's channel width"
-    )
+    train.add_argument("--width", type=int, default=defaults.width, help="CenterNet's channel width (4-512)")
     train.add_argument(
         "--input-size",
         type=_size,
         default=defaults.augment.input_size,
-        help="WxH of the training crops (default %(default)s; evaluation uses whole frames)",
+        help="WxH of the training crops, 32-4096 per side (default %(default)s; evaluation: whole frames)",
     )
     train.add_argument("--overwrite", action="store_true", help="replace an existing run folder")
-    evaluate = commands.add_parser("evaluate", help="COCO mAP of a trained detector on a COCO folder")
+    evaluate = commands.add_parser(
+        "evaluate", help="COCO mAP of a trained detector on a COCO or BOP test folder"
+    )
     evaluate.add_argument("--model", type=_path, required=True, help="a model.pt written by `scene3d train`")
-    evaluate.add_argument("--test", type=_path, required=True, help="COCO dataset folder to evaluate on")
+    evaluate.add_argument(
+        "--test",
+        type=_path,
+        required=True,
+        help="COCO dataset folder, or BOP dataset/split/scene folder, to evaluate on",
+    )
     evaluate.add_argument("--out", type=_path, help="folder for detections.json and metrics.json")
     evaluate.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
     experiment = commands.add_parser(
@@ -363,7 +429,9 @@ def _add_scenes(commands) -> None:
     show = scenes.add_parser("show", help="one scene's camera, depth statistics, labels and provenance")
     show.add_argument("scene")
 
-    importer = commands.add_parser("import", help="import scenes into the catalog")
+    importer = commands.add_parser(
+        "import", help="import scenes into the catalog (bop-test: write a BOP test split as COCO)"
+    )
     formats = importer.add_subparsers(dest="format", required=True)
     folder = formats.add_parser(
         "folder",
@@ -408,6 +476,22 @@ def _add_scenes(commands) -> None:
     sun.add_argument("--bfx-depth", action="store_true", help="read depth_bfx/ (refined, filled), not depth/")
     for parser in (folder, labeled, raw, tum, sun):
         parser.add_argument("--overwrite", action="store_true", help="replace scenes with the same ids")
+    bop_test = formats.add_parser(
+        "bop-test",
+        help="a BOP test split as a COCO folder (OUT/coco.json, OUT/images/...) for other tools",
+        description="Writes a BOP dataset root, split or scene folder as a COCO detection test set: "
+        "OUT/coco.json (categories obj_NNNNNN = BOP obj_id, boxes bbox_visib, objects under 10% "
+        "visible iscrowd/ignore) and each colour image copied unchanged to OUT/images/<its path in "
+        "the input>. Only the images test_targets_bop19.json names when it is present (unless "
+        "--all-images). Not a catalog import; `scene3d evaluate --test` reads BOP folders directly. "
+        "See docs/formats.md.",
+    )
+    bop_test.add_argument("path", type=_path, help="BOP dataset root, split folder (test/) or scene folder")
+    bop_test.add_argument("--out", type=_path, required=True, help="the COCO folder to write")
+    bop_test.add_argument(
+        "--all-images", action="store_true", help="every image of the split, not only the targets' images"
+    )
+    bop_test.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
 
     fetch = commands.add_parser("fetch", help="download a public dataset, then import it")
     fetch.add_argument("dataset", choices=["nyu-labeled"])
@@ -455,6 +539,23 @@ def _add_objects(commands) -> None:
             help="which mask colour is the object (default black, as in BigBird)",
         )
         parser.add_argument("--no-refine", action="store_true", help="keep the masks as given (no GrabCut)")
+    bop = kinds.add_parser(
+        "bop",
+        help="the models of a BOP dataset (obj_NNNNNN.ply in mm + models_info.json), true colours",
+        description="Imports every obj_NNNNNN.ply of a BOP models folder (or those --ids names) as a "
+        "mesh object in metres, coloured per vertex (or textured), up axis z, with its stable poses. "
+        "Its category is obj_NNNNNN, as BOP test sets name their objects; its name obj_NNNNNN unless "
+        "--names says otherwise. A model without vertex colours or texture is refused (it would "
+        "render grey), as is one whose diameter differs from models_info.json's by over 2%%. "
+        "Every model is checked before any is written.",
+    )
+    bop.add_argument("path", type=_path, help="the models folder (obj_000001.ply ..., models_info.json)")
+    bop.add_argument("--ids", help="comma-separated BOP object ids to import (default: every model)")
+    bop.add_argument(
+        "--names",
+        help="object names: a comma list in id order (ape,can,...) or a JSON/YAML file {id: name}",
+    )
+    bop.add_argument("--overwrite", action="store_true", help="replace objects with the same names")
     for parser in (mesh, crop, views):
         parser.add_argument("--category", required=True, help="the detector class name")
         parser.add_argument("--name", help="the object's name (default: the file name)")
@@ -519,13 +620,11 @@ def _add_sequence(commands) -> None:
     sequence.add_argument(
         "--scene", required=True, type=_path, help="a TUM, Redwood/ICL or scene3d sequence folder"
     )
-    sequence.add_argument(
-        "--out", required=True, type=_path, help="output folder (must not exist, or be empty)"
-    )
+    sequence.add_argument("--out", type=_path, help=_DEFAULT_OUT_HELP.format("sequence"))
     sequence.add_argument(
         "--trajectory",
         type=_path,
-        help="poses replacing the sequence's own: a .log (Redwood/ICL) or a TUM groundtruth.txt",
+        help="poses replacing the sequence's own, Redwood/ICL .log or TUM lines (told by content)",
     )
     sequence.add_argument(
         "--odometry",
@@ -556,7 +655,9 @@ def _add_sequence(commands) -> None:
         "--max-pose-disagreement", type=_positive_metres, default=defaults.max_pose_disagreement_m,
         help="refuse poses under which consecutive frames' readings land this many metres apart (median)",
     )  # fmt: skip
-    sequence.add_argument("--workers", type=_positive_int, default=1, help="worker processes (default 1)")
+    sequence.add_argument(
+        "--workers", type=_bounded_int(1, MAX_WORKERS), default=1, help="worker processes (default 1)"
+    )
     sequence.add_argument(
         "--no-previews", action="store_false", dest="previews", help="no track pictures or video"
     )
@@ -712,24 +813,32 @@ def _generate(args: argparse.Namespace) -> int:
     except (JobError, Interrupted) as error:
         if not in_place:
             hint = f"{args.out} is as it was"
+        elif isinstance(error, UnwritableError):
+            hint = "nothing was written"
         elif (args.out / "job.json").is_file():
             hint = "what is written is complete, --resume finishes the job"
         else:
             hint = "nothing was written; run the command again"
         if isinstance(error, JobError):
-            raise JobError(error.where, f"{error.reason}; {hint}") from None
+            raise type(error)(error.where, f"{error.reason}; {hint}") from None
         raise Interrupted(error.signum, hint) from None
     _report(summary, args.out)
     return 0
 
 
+_TRAIN_OPTIONS = {
+    "iterations": "--iterations",
+    "batch": "--batch",
+    "lr": "--lr",
+    "width": "--width",
+    "augment.input_size": "--input-size",
+}
+"""TrainParams fields by the train option that sets them."""
+
+
 def _train(args: argparse.Namespace) -> int:
     from scene3d.detection.train import run_training  # torch: imported by the commands that train
 
-    folders = [Path(f) for f in _split(args.train)]
-    check_apart(
-        args.out, [*folders, *([Path(args.init_weights)] if args.init_weights else [])], allow_inside=True
-    )
     params = TrainParams(
         iterations=args.iterations,
         batch=args.batch,
@@ -739,6 +848,13 @@ def _train(args: argparse.Namespace) -> int:
         width=args.width,
         init_weights=args.init_weights,
         augment=AugmentParams(input_size=args.input_size),
+    )
+    problem = params.problem()  # the bounds YAML settings get too, before anything is allocated
+    if problem is not None:
+        raise InputError(_TRAIN_OPTIONS[problem[0]], problem[1])
+    folders = [Path(f) for f in _split(args.train)]
+    check_apart(
+        args.out, [*folders, *([Path(args.init_weights)] if args.init_weights else [])], allow_inside=True
     )
     with staged_dir(args.out, args.overwrite) as staging:
         log = run_training(folders, staging, params, progress=sys.stderr.isatty())
@@ -764,12 +880,7 @@ def _evaluate(args: argparse.Namespace) -> int:
 
 
 def _experiment(args: argparse.Namespace) -> int:
-    from scene3d.detection.experiment import (
-        difference_markdown,
-        read_experiment,
-        run_experiment,
-        table_markdown,
-    )
+    from scene3d.detection.experiment import read_experiment, run_experiment
 
     experiment = read_experiment(args.config)
     check_apart(
@@ -786,11 +897,11 @@ def _experiment(args: argparse.Namespace) -> int:
     if args.resume:
         if not args.out.is_dir():
             raise InputError(args.out, "no such folder, so there is no experiment to resume")
-        rows, difference = run_experiment(experiment, args.out, progress=sys.stderr.isatty())
+        run_experiment(experiment, args.out, progress=sys.stderr.isatty())
     else:
         with staged_dir(args.out, args.overwrite) as staging:
-            rows, difference = run_experiment(experiment, staging, progress=sys.stderr.isatty())
-    print(table_markdown(rows) + difference_markdown(difference), end="")
+            run_experiment(experiment, staging, progress=sys.stderr.isatty())
+    print((args.out / "table.md").read_text(), end="")  # the table and every compared pair
     print(f"wrote {args.out / 'table.md'} and {args.out / 'results.json'}")
     return 0
 
@@ -881,7 +992,24 @@ def _scenes_to_import(args: argparse.Namespace) -> tuple[Iterable[Scene], int | 
     return [read_tum_pair(args.path, args.depth, args.scene_id, camera)], 1
 
 
+def _import_bop_test(args: argparse.Namespace) -> int:
+    """``import bop-test``: the BOP folder read whole, then written as a COCO folder in one swap."""
+    from scene3d.io.bop import write_bop_coco
+
+    check_apart(args.out, [args.path])
+    with staged_dir(args.out, args.overwrite) as staging:
+        dataset = write_bop_coco(args.path, staging, targets=not args.all_images)
+    ignored = sum(a["iscrowd"] for a in dataset["annotations"])
+    print(
+        f"wrote {len(dataset['images'])} images, {len(dataset['annotations'])} objects ({ignored} ignored) "
+        f"and {len(dataset['categories'])} categories to {args.out / 'coco.json'}"
+    )
+    return 0
+
+
 def _import(args: argparse.Namespace) -> int:
+    if args.format == "bop-test":
+        return _import_bop_test(args)
     _check_source_outside_catalog(
         [args.rgb, args.depth] if args.format == "nyu-raw" else [args.path], args.data_dir
     )
@@ -937,6 +1065,8 @@ def _objects(args: argparse.Namespace) -> int:
         print(json.dumps(shown[0] if len(shown) == 1 else shown, indent=2))
         return 0
     _check_source_outside_catalog([args.path, *([args.mask] if args.kind == "crop" else [])], args.data_dir)
+    if args.kind == "bop":
+        return _import_bop(args)
     name = args.name or catalog.object_name_from(args.path)
     if args.kind == "mesh":
         asset = import_mesh(args.path, args.unit, name, args.category, args.up)
@@ -956,6 +1086,25 @@ def _objects(args: argparse.Namespace) -> int:
     print(f"imported {asset.name} ({asset.category}, {asset.height_m:.3f} m tall) into {target}")
     for note in notes:
         print(f"scene3d: note: {note}", file=sys.stderr)
+    return 0
+
+
+def _import_bop(args: argparse.Namespace) -> int:
+    """``objects import bop``: every model checked and its name free before any is written."""
+    ids = parse_ids(args.ids) if args.ids is not None else None
+    imported = import_bop_models(args.path, args.names, ids)
+    targets = [catalog.object_target(asset.name, args.data_dir, args.overwrite) for asset, _, _ in imported]
+    for (asset, obj_id, diameter), target in zip(imported, targets, strict=True):
+        source = {"bop_models": str(args.path), "obj_id": obj_id, "file": f"{asset.category}.ply"}
+        source["unit"] = "mm"
+        notes = import_notes(asset)
+        catalog.import_object(asset, source, args.data_dir, args.overwrite)
+        print(
+            f"imported {asset.name} ({asset.category}, {asset.height_m:.3f} m tall, "
+            f"{diameter:.3f} m diameter) into {target}"
+        )
+        for note in notes:
+            print(f"scene3d: note: {note}", file=sys.stderr)
     return 0
 
 
@@ -1030,9 +1179,14 @@ def _run(args: argparse.Namespace) -> int:
         "fetch": _fetch,
     }
     try:
-        if getattr(args, "out", None) is not None:
-            _check_output_place(args.out, args.data_dir)
-        return handlers[args.command](args)
+        with contextlib.ExitStack() as reserved:
+            if args.command in NUMBERED_OUTPUTS and args.out is None:
+                if getattr(args, "resume", False):
+                    raise InputError("--resume", "needs --out naming the folder of the job to finish")
+                args.out = reserved.enter_context(numbered_output(DEFAULT_OUT_PARENT, args.command))
+            if getattr(args, "out", None) is not None:
+                _check_output_place(args.out, args.data_dir)
+            return handlers[args.command](args)
     except Scene3dError as error:
         print(f"scene3d: error: {one_line(str(error), sys.maxsize)}", file=sys.stderr)
         return 2 if isinstance(error, InputError) else 1

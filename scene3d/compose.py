@@ -38,11 +38,14 @@ class HolePolicy(enum.Enum):
 
 @dataclass(frozen=True)
 class OcclusionParams:
-    """Visibility tolerance ``max(min_tolerance_m, noise_sigmas * sigma(z))`` and hole policy."""
+    """Visibility tolerance ``max(min_tolerance_m, noise_sigmas * sigma(z))`` and hole policy;
+    ``scene`` False draws objects over the scene wherever they are (they still hide one another):
+    the ablation of occlusion by the scene."""
 
     min_tolerance_m: float = 0.01
     noise_sigmas: float = 3.0
     hole_policy: HolePolicy = HolePolicy.FILL
+    scene: bool = True
 
     def tolerance_m(self, scene_depth_m: np.ndarray) -> np.ndarray:
         """Per-pixel tolerance (H, W) in metres for a scene depth image (H, W)."""
@@ -78,6 +81,8 @@ class OcclusionReference:
 def occlusion_reference(scene_depth_m: np.ndarray, params: OcclusionParams) -> OcclusionReference:
     """The OcclusionReference of a scene depth image (H, W) under ``params``."""
     surface = occluding_depth(scene_depth_m, params)
+    if not params.scene:
+        surface = np.full_like(surface, np.inf)
     return OcclusionReference(surface, params.tolerance_m(np.where(np.isfinite(surface), surface, 0.0)))
 
 

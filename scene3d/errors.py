@@ -10,6 +10,7 @@ in scene3d.
 from __future__ import annotations
 
 import contextlib
+import errno
 import reprlib
 import signal
 from collections.abc import Iterator
@@ -36,6 +37,25 @@ class InputError(Scene3dError):
 class JobError(Scene3dError):
     """A job that could not finish for a reason outside its input; what was written so
     far is complete, and ``--resume`` goes on from there."""
+
+
+class UnwritableError(JobError):
+    """A JobError that running again cannot cure: the file system refuses the place for good
+    (read-only, no permission, a virtual file system such as /proc). Messages never offer
+    to run the command again for it."""
+
+
+PERMANENT_ERRNOS = frozenset({errno.EROFS, errno.EACCES, errno.EPERM, errno.ENOENT, errno.ENOTDIR})
+"""OSError numbers of a write that fails the same way every time (see UnwritableError)."""
+
+
+def refused(path: str | Path, reason: str, error: OSError) -> JobError:
+    """The JobError for a write of ``path`` the file system refused with ``error``: an
+    UnwritableError when running again cannot help (PERMANENT_ERRNOS), naming the cause."""
+    permanent = error.errno in PERMANENT_ERRNOS
+    if permanent:
+        return UnwritableError(path, f"{reason} ({error.strerror}); choose a place that can be written")
+    return JobError(path, f"{reason} ({error.strerror})")
 
 
 _SHORT_REPR = reprlib.Repr()

@@ -8,12 +8,14 @@ camera frame pointing down.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from functools import cached_property
 
 import cv2
 import numpy as np
 import shapely
+import shapely.affinity
 from scipy import ndimage, signal
 from scipy.spatial import cKDTree
 from shapely.geometry import Polygon
@@ -65,6 +67,13 @@ class PlaneParams:
         known_refine_deg: a known gravity within this angle of the scene's level planes is
             refined on them.
         min_area_m2: smallest support surface returned.
+        support_gap_m: pieces of one level plane (with one label) whose outlines lie closer than
+            this on the plane (slats, grille bars, a wire shelf's wires) are one surface, its
+            outline closed across the gaps (see support_surfaces).
+        max_cover_ratio: a surface's outline may cover at most this many times the area its
+            pixels cover (see covered_area_m2); a larger one is cut down to the
+            ``cover_cell_m`` cells its pixels fall in.
+        cover_cell_m: side of the plane cells an outline is cut down to (metres).
         min_pixels: smallest image region of a support surface.
         min_hole_px: smaller holes in a surface region are sensor dropouts, not obstacles.
         mask_stride_px: surface regions are found on every this-many-th pixel, then upsampled.
@@ -106,6 +115,9 @@ class PlaneParams:
     steep_max_distance_m: float = 1.5
     known_refine_deg: float = 4.0
     min_area_m2: float = 0.1
+    support_gap_m: float = 0.04
+    max_cover_ratio: float = 2.0
+    cover_cell_m: float = 0.05
     min_pixels: int = 400
     min_hole_px: int = 50
     mask_stride_px: int = 2
@@ -194,6 +206,11 @@ class SupportSurface(PlaneCoordinates):
         free_height_m: typical free space above the surface (median over 5 cm cells of the
             lowest scene point above each cell, a cell with nothing above counting as
             unbounded); None where it is unbounded, e.g. an open table top.
+        gaps_uv_m: exterior rings (each (K, 2), plane coordinates) of the gaps between its
+            pieces that its outline bridges (slats: the gaps between them); none for a solid
+            surface.
+        gap_bridge_m: the widest gap its outline bridges (PlaneParams.support_gap_m where it
+            has gaps, else 0): an object's base must be at least this wide to stand across one.
     """
 
     normal: np.ndarray
@@ -210,6 +227,8 @@ class SupportSurface(PlaneCoordinates):
     kind: str = "elevated"
     height_above_floor_m: float | None = None
     free_height_m: float | None = None
+    gaps_uv_m: tuple[np.ndarray, ...] = ()
+    gap_bridge_m: float = 0.0
 
     @property
     def camera_height_m(self) -> float:
@@ -738,6 +757,8 @@ def support_surfaces(
         readings = np.bincount(components[on_plane], minlength=count)
         facing = np.bincount(components[on_plane & facing_up], minlength=count)
         axis_u, axis_v = plane_frame(plane.normal)
+        off_plane = np.abs(full_heights + plane.offset_m) >= np.maximum(full_tolerance, 2.5 * plane.sigma_m)
+        pieces: list[_Piece] = []
         for component in range(1, count):
             area_px = stats[component, cv2.CC_STAT_AREA]
             too_small = area_px * stride**2 < params.min_pixels
@@ -750,32 +771,174 @@ def support_surfaces(
             origin = origin - plane.signed_distance_m(origin) * plane.normal
             frame = (plane.normal, plane.offset_m, origin, axis_u, axis_v)
             polygon = _region_polygon(scene, points, region, frame, params.min_hole_px // stride**2, stride)
+            if polygon is not None:
+                pieces.append(_Piece(region, origin, polygon, np.array([origin @ axis_u, origin @ axis_v])))
+        for group in _gap_groups(
+            pieces, params.support_gap_m, lambda piece: _region_label(scene, piece.region, stride)
+        ):
+            region = np.logical_or.reduce([piece.region for piece in group])
+            origin, polygon, gaps = group[0].origin, group[0].polygon, ()
+            if len(group) > 1:
+                origin = points[region & usable].mean(axis=0)
+                origin = origin - plane.signed_distance_m(origin) * plane.normal
+                polygon, gaps = _bridged_outline(
+                    group, origin @ axis_u, origin @ axis_v, params.support_gap_m
+                )
             if polygon is None or polygon.area < params.min_area_m2:
                 continue
-            taken |= region
             coarse = cv2.resize(region.astype(np.uint8), full_size, interpolation=cv2.INTER_NEAREST)
-            off_plane = np.abs(full_heights + plane.offset_m) >= np.maximum(
-                full_tolerance, 2.5 * plane.sigma_m
-            )
             mask = coarse.astype(bool) & ~(cloud.usable & off_plane)
-            surfaces.append(
-                SupportSurface(
-                    normal=plane.normal,
-                    offset_m=plane.offset_m,
-                    origin_m=origin,
-                    axis_u=axis_u,
-                    axis_v=axis_v,
-                    polygon_uv_m=np.asarray(polygon.exterior.coords),
-                    holes_uv_m=tuple(np.asarray(ring.coords) for ring in polygon.interiors),
-                    mask=mask,
-                    area_m2=float(polygon.area),
-                    label=_majority_label(scene, mask),
-                    plane_support=plane.support,
-                )
+            surface = SupportSurface(
+                normal=plane.normal,
+                offset_m=plane.offset_m,
+                origin_m=origin,
+                axis_u=axis_u,
+                axis_v=axis_v,
+                polygon_uv_m=np.asarray(polygon.exterior.coords),
+                holes_uv_m=tuple(np.asarray(ring.coords) for ring in polygon.interiors),
+                mask=mask,
+                area_m2=float(polygon.area),
+                label=_majority_label(scene, mask),
+                plane_support=plane.support,
+                gaps_uv_m=gaps,
+                gap_bridge_m=params.support_gap_m if gaps else 0.0,
             )
+            surface = _bounded_by_cover(surface, scene, params)
+            if surface is None:
+                continue
+            taken |= region
+            surfaces.append(surface)
     sparse = cloud.points_m[::4, ::4][cloud.usable[::4, ::4]]
     surfaces = [replace(s, free_height_m=free_height_m(s, sparse)) for s in surfaces]
     return sorted(classify_floor(surfaces, cloud.points_m, cloud.usable, params), key=lambda s: -s.area_m2)
+
+
+@dataclass(frozen=True, eq=False)
+class _Piece:
+    """One connected region (mask grid) of a level plane: its outline in plane coordinates about
+    its own ``origin`` (3,), and that origin's plane coordinates (2,) from the camera's foot."""
+
+    region: np.ndarray
+    origin: np.ndarray
+    polygon: Polygon
+    origin_uv: np.ndarray
+
+
+def _region_label(scene: Scene, region: np.ndarray, stride: int) -> str | None:
+    """Majority label of a region on the every-``stride``-th-pixel grid (None without labels)."""
+    if scene.labels is None:
+        return None
+    full = np.zeros(scene.labels.shape, bool)
+    full[::stride, ::stride] = region
+    return _majority_label(scene, full)
+
+
+def _gap_groups(
+    pieces: list[_Piece], gap_m: float, label_of: Callable[[_Piece], str | None]
+) -> list[list[_Piece]]:
+    """Pieces of one plane grouped (transitively) where their outlines lie less than ``gap_m``
+    apart and their labels agree; groups in the order of their first piece."""
+    placed = [shapely.affinity.translate(p.polygon, *p.origin_uv) for p in pieces]
+    labels = [label_of(p) for p in pieces] if len(pieces) > 1 else [None] * len(pieces)
+    parent = list(range(len(pieces)))
+
+    def root(i: int) -> int:
+        while parent[i] != i:
+            i = parent[i]
+        return i
+
+    for i in range(len(pieces)):
+        for j in range(i + 1, len(pieces)):
+            if (
+                labels[i] == labels[j]
+                and root(i) != root(j)
+                and shapely.distance(placed[i], placed[j]) < gap_m
+            ):
+                parent[max(root(i), root(j))] = min(root(i), root(j))
+    groups: dict[int, list[_Piece]] = {}
+    for i, piece in enumerate(pieces):
+        groups.setdefault(root(i), []).append(piece)
+    return list(groups.values())
+
+
+def _bridged_outline(
+    group: list[_Piece], origin_u: float, origin_v: float, gap_m: float
+) -> tuple[Polygon | None, tuple[np.ndarray, ...]]:
+    """The outline of pieces of one plane closed across the gaps between them, about the origin
+    at plane coordinates (``origin_u``, ``origin_v``) from the camera's foot: their union
+    buffered out and back in by ``gap_m / 2`` (mitred, so straight edges and corners stay put),
+    and the exterior rings of the gaps it bridges."""
+    parts = shapely.union_all(
+        [
+            shapely.affinity.translate(p.polygon, p.origin_uv[0] - origin_u, p.origin_uv[1] - origin_v)
+            for p in group
+        ]
+    )
+    closed = parts.buffer(gap_m / 2, join_style="mitre").buffer(-gap_m / 2, join_style="mitre")
+    polygon = _largest_polygon(closed if closed.is_valid else shapely.make_valid(closed))
+    if polygon is None:
+        return None, ()
+    bridged = polygon.difference(parts)
+    rings = tuple(
+        np.asarray(piece.exterior.coords)
+        for piece in getattr(bridged, "geoms", [bridged])
+        if isinstance(piece, Polygon) and piece.area > 1e-6
+    )
+    return polygon, rings
+
+
+def covered_pixels(surface: SupportSurface, scene: Scene, max_depth_m: float = np.inf) -> np.ndarray:
+    """(H, W) bool: the mask pixels that show the surface within ``max_depth_m`` (z, metres):
+    those with a reading, and those without one whose ray meets the plane no farther than its
+    farthest reading (a hole beyond every reading, towards the plane's horizon, shows nothing
+    of it). Beyond PlaneParams.max_depth_m a reading's noise fits any level plane."""
+    readings = surface.mask & scene.valid_depth & (scene.depth_m <= max_depth_m)
+    if not np.any(readings):
+        return readings
+    farthest = float(scene.depth_m[readings].max())
+    rays = scene.intrinsics.pixel_rays()
+    with np.errstate(divide="ignore"):
+        crossing_z = -surface.offset_m / (rays @ surface.normal)
+    holes = surface.mask & ~scene.valid_depth & (crossing_z > 0) & (crossing_z <= farthest)
+    return readings | holes
+
+
+def covered_area_m2(surface: SupportSurface, scene: Scene, max_depth_m: float = np.inf) -> float:
+    """The area (m^2) the surface's pixels cover on its plane within ``max_depth_m``: the sum over
+    its covered pixels (see covered_pixels) of each pixel's footprint ``h^2 / (fx fy |n . r|^3)``,
+    ``r`` the pixel's ray (z = 1), ``h`` the camera's height above the plane."""
+    k = scene.intrinsics
+    rays = k.pixel_rays()[covered_pixels(surface, scene, max_depth_m)]
+    return float(np.sum(surface.offset_m**2 / np.abs(rays @ surface.normal) ** 3) / (k.fx * k.fy))
+
+
+def _bounded_by_cover(surface: SupportSurface, scene: Scene, params: PlaneParams) -> SupportSurface | None:
+    """``surface`` itself when its outline covers at most ``max_cover_ratio`` times the area its
+    pixels cover (see covered_area_m2); else its outline cut down to the
+    ``cover_cell_m`` cells of the plane its covered pixels fall in (the largest piece), or None
+    when that is under ``min_area_m2`` or it has no covered pixel. An outline far larger than its
+    pixels comes from far pixels (whose noise fits any level plane) or from rays meeting the
+    plane near its horizon, not from anything seen."""
+    if not np.any(covered_pixels(surface, scene)) and surface.area_m2 > 0:
+        return None
+    if surface.area_m2 <= params.max_cover_ratio * covered_area_m2(surface, scene):
+        return surface
+    pixels = np.argwhere(covered_pixels(surface, scene))[:, ::-1].astype(np.float64)
+    uv = surface.to_plane_uv(surface.pixels_on_plane_m(pixels, scene.intrinsics))
+    cell = params.cover_cell_m
+    corners = np.unique(np.floor(uv / cell).astype(np.int64), axis=0) * cell
+    cells = shapely.union_all(
+        shapely.box(corners[:, 0], corners[:, 1], corners[:, 0] + cell, corners[:, 1] + cell)
+    )
+    polygon = _largest_polygon(surface.polygon.intersection(cells))
+    if polygon is None or polygon.area < params.min_area_m2:
+        return None
+    return replace(
+        surface,
+        polygon_uv_m=np.asarray(polygon.exterior.coords),
+        holes_uv_m=tuple(np.asarray(ring.coords) for ring in polygon.interiors),
+        area_m2=float(polygon.area),
+    )
 
 
 def classify_floor(

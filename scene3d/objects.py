@@ -58,7 +58,7 @@ class ObjectAsset:
     Attributes:
         name: unique asset name, e.g. ``soda_can_0``.
         category: detector class name, e.g. ``can``.
-        mesh: trimesh with TextureVisuals; base on z = 0.
+        mesh: trimesh with TextureVisuals or sRGB colours per vertex (BOP scans); base on z = 0.
         footprint_radius_m: radius of the smallest z-axis-centred disc holding the
             mesh's projection on z = 0 (used for collision tests).
         height_m: extent along z.

@@ -209,14 +209,21 @@ class PlaneEvidence:
 
 
 def _plane_evidence(
-    rays: np.ndarray, points_m: np.ndarray, surface: SupportSurface, hull: Polygon, clearance_m: float
+    rays: np.ndarray,
+    points_m: np.ndarray,
+    surface: SupportSurface,
+    hull: Polygon,
+    clearance_m: float,
+    gaps: shapely.Geometry | None = None,
 ) -> PlaneEvidence:
     """Crossings of the pixel rays (N, 3; z = 1) of the readings ``points_m`` (N, 3) with the
     plane, within 0.5 m of ``hull``. "See-through" where the scene is seen more than the noise
     tolerance beyond the plane: no support there. "Hidden" where the pixel sees a point above
     the plane whose foot lies inside ``hull``, and crosses the plane inside ``hull`` too:
     something standing on the surface hides the surface behind it, and the surface is taken
-    to go on there no farther than the hull of what is seen of it."""
+    to go on there no farther than the hull of what is seen of it. Seeing through a gap the
+    plane's outline bridges (``gaps``, between slats: see SupportSurface.gaps_uv_m) is not
+    seeing through the support: crossings in them count as neither."""
     with np.errstate(divide="ignore"):
         crossing_z = -surface.offset_m / (rays @ surface.normal)  # <= 0: never, or behind the camera
     ahead = np.flatnonzero(crossing_z > 0)
@@ -225,6 +232,8 @@ def _plane_evidence(
     kept = ahead[near]
     crossing_uv, crossing_z, points_m = crossing_uv[near], crossing_z[kept], points_m[kept]
     beyond = points_m[:, 2] > crossing_z + reading_tolerance_m(crossing_z, clearance_m)
+    if gaps is not None and not gaps.is_empty:
+        beyond &= ~_inside(gaps, crossing_uv, beyond)
     above = np.flatnonzero((surface.height_m(points_m) > clearance_m) & (points_m[:, 2] < crossing_z))
     foot_inside = np.zeros(len(points_m), bool)
     foot_inside[above] = _inside(hull, surface.to_plane_uv(points_m[above]), np.ones(len(above), bool))
@@ -249,7 +258,9 @@ class PlacementSpace:
     """Where objects may stand in one scene; built once per scene and reused for every image.
 
     Support: a footprint point is supported where it lies on the visible outline of a
-    surface of its plane (holes excluded), or where the surface is hidden behind something
+    surface of its plane (holes excluded; gaps between slats that the outline bridges
+    included, for a footprint at least as wide as SupportSurface.gap_bridge_m, whose base
+    then rests on the slats either side: see bridges), or where the surface is hidden behind something
     standing on it (within ``hidden_support_gap_m`` of a hidden plane point: the table is
     taken to go on behind the fruit bowl), and nowhere the camera sees through the plane.
     A footprint on hidden support must have no scene point above it at any height, as
@@ -266,6 +277,9 @@ class PlacementSpace:
         outline: per surface, the union of the visible outlines on its plane.
         hull: per surface, the convex hull of ``outline``.
         evidence: per surface, where its plane is seen through or hidden.
+        gaps: per surface, the gaps the outlines on its plane bridge (SupportSurface.gaps_uv_m,
+            grown by a quarter of the widest, GAP_EDGE_SHARE), an empty geometry for none.
+        gap_bridge_m: per surface, the widest gap the outlines on its plane bridge (0 for none).
         cells_by_gap: what supported_cells found, by gap (filled as it is asked; a kept
             preparation holds it, see scene3d.io.analyses).
     """
@@ -279,6 +293,8 @@ class PlacementSpace:
     outline: tuple[shapely.Geometry, ...]
     hull: tuple[Polygon, ...]
     evidence: tuple[PlaneEvidence, ...]
+    gaps: tuple[shapely.Geometry, ...] = ()
+    gap_bridge_m: tuple[float, ...] = ()
     cells_by_gap: dict[float, SupportCells] = field(default_factory=dict, repr=False)
 
     @functools.cached_property
@@ -395,6 +411,14 @@ class PlacementSpace:
         on_outline, supported = self._support_of(index, points_uv_m, gap_m)
         return "seen" if on_outline.all() else "hidden" if supported.all() else None
 
+    def bridges(self, index: int, points_uv_m: np.ndarray, reach_m: float) -> bool:
+        """Whether a footprint of radius ``reach_m`` (metres) whose points (N, 2) are supported
+        may rest there across the gaps of surface ``index``'s plane: it touches none, or it is
+        at least as wide as the widest (its base then reaches the slats either side)."""
+        if not self.gaps or self.gaps[index].is_empty or 2.0 * reach_m >= self.gap_bridge_m[index]:
+            return True
+        return not np.any(shapely.contains_xy(self.gaps[index], points_uv_m[:, 0], points_uv_m[:, 1]))
+
     def seen_through(self, index: int, uv_m: np.ndarray, radius_m: float) -> bool:
         """Whether the camera sees past the plane anywhere within ``radius_m`` of ``uv_m``."""
         tree = self.evidence[index].see_through
@@ -409,9 +433,30 @@ PLACEMENT_RECORDS = (PlacementSpace, PlaneObstacles, PlaneEvidence, SupportCells
 """The dataclasses a PlacementSpace is made of (for keeping one, see scene3d.io.cache)."""
 
 
+GAP_EDGE_SHARE = 0.25
+"""A bridged gap (SupportSurface.gaps_uv_m) is grown by this share of the widest gap bridged, for
+the crossings of rays seen through it just beside its outline (pixel-sized)."""
+
+
 def _outline_on(surface: SupportSurface, other: SupportSurface) -> shapely.Geometry:
     """``other``'s outline in ``surface``'s plane coordinates (the two share a plane)."""
     return shapely.transform(other.polygon, lambda uv: surface.to_plane_uv(other.from_plane_uv(uv)))
+
+
+def _gaps_on(surface: SupportSurface, others: list[SupportSurface]) -> tuple[shapely.Geometry, float]:
+    """The gaps ``others``' outlines bridge (grown, see GAP_EDGE_SHARE), in ``surface``'s plane
+    coordinates, and the widest gap bridged (metres); all share a plane."""
+    widest = max([0.0, *(other.gap_bridge_m for other in others if other.gaps_uv_m)])
+    rings = [
+        shapely.transform(Polygon(ring), lambda uv, o=other: surface.to_plane_uv(o.from_plane_uv(uv)))
+        for other in others
+        for ring in other.gaps_uv_m
+    ]
+    if not rings:
+        return Polygon(), 0.0
+    gaps = shapely.union_all(rings).buffer(GAP_EDGE_SHARE * widest)
+    shapely.prepare(gaps)
+    return gaps, widest
 
 
 def placement_space(
@@ -432,7 +477,9 @@ def placement_space(
     hulls: list[Polygon] = []
     evidence: list[PlaneEvidence] = []
     obstacles: list[PlaneObstacles] = []
+    gaps: list[tuple[shapely.Geometry, float]] = []
     for index, surface in enumerate(surfaces):
+        gaps.append(_gaps_on(surface, [surfaces[j] for j in groups[index]]))
         outline = shapely.union_all([_outline_on(surface, surfaces[j]) for j in groups[index]])
         shapely.prepare(outline)
         outlines.append(outline)
@@ -440,7 +487,7 @@ def placement_space(
         shapely.prepare(hulls[-1])
         first = groups[index][0]
         if first == index:
-            evidence.append(_plane_evidence(rays, points, surface, hulls[-1], clearance_m))
+            evidence.append(_plane_evidence(rays, points, surface, hulls[-1], clearance_m, gaps[-1][0]))
             obstacles.append(_obstacles(points, surface, clearance_m))
         else:  # the plane's first surface has it: only the plane coordinates differ
 
@@ -461,6 +508,8 @@ def placement_space(
         tuple(outlines),
         tuple(hulls),
         tuple(evidence),
+        tuple(g for g, _ in gaps),
+        tuple(w for _, w in gaps),
     )
 
 
@@ -586,8 +635,9 @@ def place_asset(
             yaw = facing_yaw(surface, uv) + float(rng.uniform(-jitter, jitter))
         else:
             yaw = float(rng.uniform(0.0, 2.0 * np.pi))
-        support = space.support(index, disc_points(uv, reach), params.hidden_support_gap_m)
-        if support is None or space.seen_through(index, uv, reach):
+        disc = disc_points(uv, reach)
+        support = space.support(index, disc, params.hidden_support_gap_m)
+        if support is None or not space.bridges(index, disc, reach) or space.seen_through(index, uv, reach):
             continue
         # over hidden support nothing is known under a seen point (a box's top): any blocks
         top = standing.height_m + params.margin_m if support == "seen" else np.inf

@@ -116,6 +116,45 @@ def _look_along(direction: np.ndarray) -> np.ndarray:
     return pose
 
 
+def srgb_to_linear(srgb: np.ndarray) -> np.ndarray:
+    """sRGB-encoded colour in [0, 1] as linear light (the IEC 61966-2-1 curve, the one pyrender's
+    shader applies to texels)."""
+    srgb = np.asarray(srgb, np.float64)
+    return np.where(srgb <= 0.04045, srgb / 12.92, ((srgb + 0.055) / 1.055) ** 2.4)
+
+
+VERTEX_COLOUR_MATERIAL = {
+    "baseColorFactor": [1.0, 1.0, 1.0, 1.0],
+    "metallicFactor": 0.0,
+    "roughnessFactor": 0.6,
+}
+"""The material of a mesh coloured per vertex or face: white, matte, opaque, as
+scene3d.objects.white_material is for a textured one."""
+
+
+def pyrender_mesh(pyrender, mesh):
+    """``mesh`` (trimesh) as a pyrender Mesh that shows its colours as they are written.
+
+    A textured mesh is taken as it is (its texels are sRGB and the shader linearises them).
+    A mesh coloured per vertex or face stores sRGB bytes too (PLY, GLB as scene3d saves them),
+    but pyrender multiplies those into the linear light before the shader's 1/2.2 output
+    encoding, which lifts every channel towards white (the LM-O ape's red (150, 55, 56)
+    rendered as (141, 90, 91)). Its colours are linearised here, made opaque, and given
+    VERTEX_COLOUR_MATERIAL instead of pyrender's translucent, partly metallic default.
+    """
+    kind = getattr(mesh.visual, "kind", None)
+    if kind not in ("vertex", "face"):
+        return pyrender.Mesh.from_trimesh(mesh, smooth=True)
+    built = pyrender.Mesh.from_trimesh(mesh, smooth=kind == "vertex")  # a material here drops the colours
+    for primitive in built.primitives:
+        primitive.material = pyrender.MetallicRoughnessMaterial(alphaMode="OPAQUE", **VERTEX_COLOUR_MATERIAL)
+        if primitive.color_0 is not None:
+            colour = np.ones_like(primitive.color_0)
+            colour[:, :3] = srgb_to_linear(primitive.color_0[:, :3])
+            primitive.color_0 = colour
+    return built
+
+
 LLVMPIPE_THREADS = 0
 """Mesa's software rasteriser (llvmpipe) draws in the calling thread: its helper threads cost more
 in hand-offs than they win on canvases this small (measured: 12-16% less CPU time per composite,
@@ -177,7 +216,7 @@ class PyrenderRenderer:
         if entry is None or entry[0] is not asset:
             if entry is not None:
                 self._scene.remove_node(entry[1])
-            entry = (asset, self._scene.add(self._pyrender.Mesh.from_trimesh(asset.mesh, smooth=True)))
+            entry = (asset, self._scene.add(pyrender_mesh(self._pyrender, asset.mesh)))
             self._nodes[id(asset)] = entry
             self._context_stale = True
         return entry[1]

@@ -161,3 +161,90 @@ def support_frame(
         )
     rgb = np.full((*depth.shape, 3), 128, np.uint8)
     return Scene("support_frame", rgb, depth.astype(np.float32), NYU, gravity=known), gravity
+
+
+@dataclass(frozen=True, eq=False)
+class Bench:
+    """A slatted bench top (world frame, metres): ``count`` slats of ``slat_width_m`` along x,
+    ``gap_m`` apart, ``length_m`` long, their tops ``height_m`` above the floor, its near edge at
+    y = ``near_y_m``, centred on x = 0."""
+
+    count: int = 5
+    slat_width_m: float = 0.06
+    gap_m: float = 0.025
+    length_m: float = 1.2
+    height_m: float = 0.45
+    thickness_m: float = 0.02
+    near_y_m: float = 1.0
+
+    @property
+    def depth_m(self) -> float:
+        """Front-to-back extent of the top (metres)."""
+        return self.count * self.slat_width_m + (self.count - 1) * self.gap_m
+
+    @property
+    def covered_area_m2(self) -> float:
+        """Area the slats' tops cover (gaps excluded)."""
+        return self.count * self.slat_width_m * self.length_m
+
+    @property
+    def outline_area_m2(self) -> float:
+        """Area of the top's outline (gaps included)."""
+        return self.depth_m * self.length_m
+
+    def slats(self) -> list[tuple[tuple[float, float, float], tuple[float, float, float]]]:
+        """World corners (low, high) of each slat."""
+        pitch = self.slat_width_m + self.gap_m
+        half = self.length_m / 2
+        return [
+            (
+                (-half, self.near_y_m + k * pitch, self.height_m - self.thickness_m),
+                (half, self.near_y_m + k * pitch + self.slat_width_m, self.height_m),
+            )
+            for k in range(self.count)
+        ]
+
+
+def slatted_bench_frame(
+    bench: Bench = Bench(),
+    distance_m: float = 0.9,
+    pitch_deg: float = 55.0,
+    wall: bool = True,
+    noise: bool = False,
+    seed: int = 0,
+) -> tuple[Scene, Truth]:
+    """A floor, a slatted bench top on two end legs and (``wall``) a wall 3 m behind it, seen
+    by the 640x480 NYU camera from ``distance_m`` away, pitched down by ``pitch_deg`` at the
+    bench's centre; the floor shows through the gaps. Depth is ray cast exactly (with
+    ``noise``: Kinect-like noise and 1 mm steps); gravity is known. Truth planes: "floor" and
+    "bench" (the slats' tops)."""
+    centre = (0.0, bench.near_y_m + bench.depth_m / 2, bench.height_m)
+    height_above = distance_m * np.sin(np.radians(pitch_deg))
+    world_from_camera = look_down_at(centre, height_above, pitch_deg)
+    half, far_y = bench.length_m / 2, bench.near_y_m + bench.depth_m
+    top = bench.height_m - bench.thickness_m
+    meshes = [
+        box((-6, -6, -0.1), (6, 8, 0.0)),
+        *(box(low, high) for low, high in bench.slats()),
+        box((-half, bench.near_y_m, 0.0), (-half + 0.04, far_y, top)),  # end legs
+        box((half - 0.04, bench.near_y_m, 0.0), (half, far_y, top)),
+    ]
+    if wall:
+        meshes.append(box((-6, far_y + 3.0, 0.0), (6, far_y + 3.1, 2.6)))
+    hits = raycast(NYU, meshes, world_from_camera)
+    depth = hits.depth_m.astype(np.float64)
+    if noise:
+        rng = np.random.default_rng(seed)
+        depth = depth + rng.normal(0.0, 1.0, depth.shape) * depth_noise_sigma_m(depth)
+        depth = np.round(depth * 1000.0) / 1000.0
+    depth[(hits.mesh_index < 0) | (depth > 6.0)] = 0.0
+    palette = np.array([[150, 130, 110], *[[120, 80, 50]] * (len(meshes) - 1), [0, 0, 0]], np.uint8)
+    rgb = palette[hits.mesh_index]
+    camera_from_world = np.linalg.inv(world_from_camera)
+    gravity = camera_from_world[:3, :3] @ np.array([0.0, 0.0, -1.0])
+    planes = {}
+    for name, height in (("floor", 0.0), ("bench", bench.height_m)):
+        point = camera_from_world[:3, :3] @ np.array([0.0, 1.0, height]) + camera_from_world[:3, 3]
+        planes[name] = (-gravity, float(gravity @ point))
+    scene = Scene("slatted_bench", rgb, depth.astype(np.float32), NYU, gravity=gravity)
+    return scene, Truth(gravity, planes, camera_from_world)

@@ -112,6 +112,19 @@ def test_crop_with_white_object_mask(tmp_path: Path) -> None:
     np.testing.assert_allclose(asset.mesh.extents, [0.1, 0.0, 0.2], atol=1e-9)
 
 
+def test_a_crop_mask_of_a_few_pixels_is_no_view(tmp_path: Path) -> None:
+    image = np.full((60, 50, 3), 230, np.uint8)
+    mask = np.full((60, 50), 255, np.uint8)
+    mask[20:26, 20:26] = 0  # a 6x6 speck of "object"
+    cv2.imwrite(str(tmp_path / "crop.png"), image)
+    cv2.imwrite(str(tmp_path / "mask.pbm"), mask)
+    with pytest.raises(InputError, match=r"mask's object is 6x6 pixels \(36 in all\): too small"):
+        import_crop(tmp_path / "crop.png", tmp_path / "mask.pbm", 0.2, "x", "x")
+    mask[20:36, 20:36] = 0  # 16x16, 256 pixels: the least that counts
+    cv2.imwrite(str(tmp_path / "mask.pbm"), mask)
+    assert import_crop(tmp_path / "crop.png", tmp_path / "mask.pbm", 0.2, "x", "x", refine=False).is_sprite
+
+
 def test_crop_mask_of_the_wrong_size(tmp_path: Path) -> None:
     cv2.imwrite(str(tmp_path / "crop.png"), np.zeros((60, 50, 3), np.uint8))
     cv2.imwrite(str(tmp_path / "mask.pbm"), np.zeros((30, 50), np.uint8))

@@ -9,10 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 from pycocotools.coco import COCO
+from scipy.spatial.transform import Rotation
 
 from scene3d.camera import Intrinsics
 from scene3d.errors import InputError
 from scene3d.io.catalog import load_objects
+from scene3d.io.images import encode_png
 from scene3d.io.sequences import (
     quaternion_pose,
     read_log_trajectory,
@@ -20,6 +22,7 @@ from scene3d.io.sequences import (
     read_tum_groundtruth,
     write_sequence_folder,
 )
+from scene3d.io.tum import PRIMESENSE_DEFAULT
 from scene3d.jobs.sequence import SequenceConfig, pose_errors, run_sequence
 from scene3d.pipeline import CompositeParams
 from scene3d.sequence import (
@@ -235,3 +238,132 @@ def test_the_sequence_command_with_odometry_reports_drift_and_pose_error(
         capsys, "sequence", "--scene", str(tmp_path / "nothing"), "--out", str(tmp_path / "o")
     )
     assert code == 2 and err.count("\n") == 1 and "no such sequence folder" in err
+
+
+# --- a trajectory is used whatever its name, or refused naming why (issue: --trajectory poses.txt) ---
+
+WORLD_SHIFT = quaternion_pose([0.4, -0.2, 0.1, 0.0, 0.0, np.sin(0.15), np.cos(0.15)])
+"""Another world frame: the same relative motion, so the poses still agree with the depth."""
+
+
+def write_log(path: Path, poses: np.ndarray) -> Path:
+    """``poses`` as a Redwood/ICL .log trajectory (``i j n`` then the 4x4 matrix)."""
+    lines = []
+    for index, pose in enumerate(poses):
+        lines.append(f"{index} {index} {index + 1}")
+        lines.extend(" ".join(repr(float(v)) for v in row) for row in pose)
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def redwood_folder(folder: Path, frames: list, poses: np.ndarray) -> Path:
+    """A Redwood/ICL-style folder of ``frames`` (colour PNG, millimetre depth) with its own
+    ``trajectory.log`` of ``poses``."""
+    for index, scene in enumerate(frames):
+        for name, image in (
+            ("color", scene.rgb),
+            ("depth", np.round(scene.depth_m.astype(np.float64) * 1000).astype(np.uint16)),
+        ):
+            (folder / name).mkdir(parents=True, exist_ok=True)
+            (folder / name / f"{index:05d}.png").write_bytes(encode_png(image))
+    write_log(folder / "trajectory.log", poses)
+    return folder
+
+
+@pytest.fixture(scope="module")
+def short_walk(tmp_path_factory) -> tuple[Path, np.ndarray]:
+    """A 3-frame Redwood-style folder of the synthetic kitchen (its trajectory.log: the true path)."""
+    frames, poses = room_video(kitchen_spec(), PATH[:3], PRIMESENSE_DEFAULT, sensor=False)
+    return redwood_folder(tmp_path_factory.mktemp("walk") / "walk", frames, poses), poses
+
+
+def test_a_trajectory_not_named_log_is_used_not_the_folders_own(short_walk, tmp_path: Path, capsys) -> None:
+    from tests_support import run_cli
+
+    folder, poses = short_walk
+    given = write_log(tmp_path / "poses.txt", WORLD_SHIFT @ poses)
+    files = read_sequence(folder, given)
+    np.testing.assert_allclose(files.poses, WORLD_SHIFT @ poses, atol=1e-12)
+    assert files.pose_source == f"given ({given})"
+    code, printed, err = run_cli(
+        capsys, "sequence", "--scene", str(folder), "--trajectory", str(given), "--out",
+        str(tmp_path / "out"), "--assets", "soda_can", "--per-image", "2", "--keyframe-step", "2",
+        "--no-previews", "--camera", "default",
+    )  # fmt: skip
+    assert code == 0, err
+    assert f"poses given ({given})" in printed and "trajectory.log" not in printed
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["pose_source"] == f"given ({given})"
+    cameras = json.loads((tmp_path / "out" / "bop" / "train" / "000000" / "scene_camera.json").read_text())
+    for index, pose in enumerate(WORLD_SHIFT @ poses):
+        camera_from_world = np.linalg.inv(pose)
+        np.testing.assert_allclose(
+            np.reshape(cameras[str(index)]["cam_R_w2c"], (3, 3)), camera_from_world[:3, :3], atol=1e-6
+        )
+        np.testing.assert_allclose(
+            cameras[str(index)]["cam_t_w2c"], camera_from_world[:3, 3] * 1000, atol=1e-3
+        )
+
+
+def test_a_tum_trajectory_on_a_redwood_folder_gives_one_pose_per_frame(short_walk, tmp_path: Path) -> None:
+    folder, poses = short_walk
+    lines = []
+    for index, pose in enumerate(poses):
+        values = [*pose[:3, 3].tolist(), *Rotation.from_matrix(pose[:3, :3]).as_quat().tolist()]
+        lines.append(f"{index * 0.1:.1f} " + " ".join(map(repr, values)))
+    given = tmp_path / "walk.tum"
+    given.write_text("# timestamp tx ty tz qx qy qz qw\n" + "\n".join(lines) + "\n")
+    files = read_sequence(folder, given)
+    np.testing.assert_allclose(files.poses, poses, atol=1e-9)
+    assert files.pose_source == f"given ({given})"
+
+
+@pytest.mark.parametrize(
+    "content, reason",
+    [
+        ("hello world\n", "neither a Redwood/ICL .log trajectory"),
+        ("1 2 3 4\n1 0 0 0\n", "neither a Redwood/ICL .log trajectory"),
+        ("", "has no poses"),
+        (
+            "0.1 0 0 0 0 0 0 1\n0.1 1 0 0 0 0 0 1\n0.3 2 0 0 0 0 0 1\n",
+            "line 2: timestamp 0.1 repeats line 1's",
+        ),
+        (
+            "0.2 0 0 0 0 0 0 1\n0.1 1 0 0 0 0 0 1\n0.3 2 0 0 0 0 0 1\n",
+            "line 2: timestamp 0.1 is earlier than",
+        ),
+    ],
+    ids=["words", "four-numbers", "empty", "repeated-timestamp", "earlier-timestamp"],
+)
+def test_a_trajectory_that_is_no_trajectory_is_one_line(
+    short_walk, tmp_path: Path, capsys, content: str, reason: str
+) -> None:
+    from tests_support import run_cli
+
+    folder, _ = short_walk
+    given = tmp_path / "poses.txt"
+    given.write_text(content)
+    code, _, err = run_cli(
+        capsys, "sequence", "--scene", str(folder), "--trajectory", str(given), "--out", str(tmp_path / "out")
+    )
+    assert code == 2 and err.count("\n") == 1 and reason in err
+    assert err.startswith(f"scene3d: error: {given}: ")
+    assert not (tmp_path / "out").exists()
+
+
+def test_repeated_tum_timestamps_are_refused_naming_the_line(tmp_path: Path) -> None:
+    (tmp_path / "groundtruth.txt").write_text(
+        "# t tx ty tz qx qy qz qw\n1.0 0 0 0 0 0 0 1\n1.0 1 0 0 0 0 0 1\n"
+    )
+    with pytest.raises(InputError, match=r"line 3: timestamp 1.0 repeats line 2's"):
+        read_tum_groundtruth(tmp_path / "groundtruth.txt")
+
+
+def test_the_icl_sequence_takes_a_trajectory_named_otherwise(realdata, tmp_path: Path) -> None:
+    folder = realdata / "sequences" / "icl_livingroom"
+    own = read_log_trajectory(folder / "trajectory.log")
+    given = write_log(tmp_path / "poses.txt", WORLD_SHIFT @ own)
+    files = read_sequence(folder, given)
+    np.testing.assert_allclose(files.poses, WORLD_SHIFT @ own, atol=1e-12)
+    assert files.pose_source == f"given ({given})"
+    with_poses(list(files.frames), files.poses, "icl")  # the shifted world still agrees with the depth

@@ -55,11 +55,18 @@ class Backend(Protocol):
 
 @dataclass(frozen=True)
 class CenterNetBackend:
-    """The default: scene3d.detection.centernet's CenterNet of the given width."""
+    """The default: scene3d.detection.centernet's CenterNet of the given width, trained from
+    scratch; with ``lite0``, CenterNet over the ImageNet-pretrained EfficientNet-Lite0 of
+    scene3d.detection.lite0 (``width`` is then its head's)."""
 
     width: int = 32
+    lite0: bool = False
 
     def build(self, categories: int) -> nn.Module:
+        if self.lite0:
+            from scene3d.detection.lite0 import Lite0CenterNet
+
+            return Lite0CenterNet(categories, self.width)
         return CenterNet(categories, self.width)
 
     def loss(self, model: nn.Module, batch: Batch) -> torch.Tensor:
@@ -158,8 +165,8 @@ class TorchvisionBackend:
 
 def backend(model: str, width: int = 32, init_weights: str | Path | None = None) -> Backend:
     """The backend of a model name (see MODELS)."""
-    if model == "centernet":
-        return CenterNetBackend(width)
+    if model in ("centernet", "centernet_lite0"):
+        return CenterNetBackend(width, lite0=model == "centernet_lite0")
     if model in TORCHVISION_MODELS:
         return TorchvisionBackend(model, None if init_weights is None else str(init_weights))
     raise InputError("--model", f"unknown detector {model!r} (use {', '.join(MODELS)})")

@@ -43,7 +43,8 @@ class _Residual(nn.Module):
         return functional.relu(x + self.norm(self.body(x)))
 
 
-def _head(channels: int, outputs: int, bias: float = 0.0) -> nn.Sequential:
+def prediction_head(channels: int, outputs: int, bias: float = 0.0) -> nn.Sequential:
+    """3x3 conv, ReLU, 1x1 conv to ``outputs`` maps whose bias starts at ``bias``."""
     head = nn.Sequential(
         nn.Conv2d(channels, channels, 3, padding=1), nn.ReLU(inplace=True), nn.Conv2d(channels, outputs, 1)
     )
@@ -63,9 +64,10 @@ class CenterNet(nn.Module):
         self.down16 = nn.Sequential(_conv(2 * w, 4 * w, 2), _Residual(4 * w), _Residual(4 * w))
         self.up8 = _conv(4 * w + 2 * w, 2 * w)
         self.up4 = _conv(2 * w + w, 2 * w)
-        self.heatmap = _head(2 * w, categories, bias=-2.19)  # sigmoid(-2.19) = 0.1, as CenterNet starts
-        self.size = _head(2 * w, 2)
-        self.offset = _head(2 * w, 2)
+        # sigmoid(-2.19) = 0.1, as CenterNet starts
+        self.heatmap = prediction_head(2 * w, categories, bias=-2.19)
+        self.size = prediction_head(2 * w, 2)
+        self.offset = prediction_head(2 * w, 2)
 
     def forward(self, images: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         c4 = self.stem(images)

@@ -1,6 +1,7 @@
 """Detection datasets: COCO folders read at their own resolution, and the training augmentation.
 
-A dataset is a COCO folder (``coco.json`` beside the images it names), scene3d's or a user's.
+A dataset is a COCO folder (``coco.json`` beside the images it names), scene3d's or a user's,
+or a BOP test split read as one (scene3d.io.bop: no conversion step).
 Categories are matched by name. Annotations with ``iscrowd`` or ``ignore`` (scene3d flags
 objects under 10% visible so) are kept as ignore regions: neither objects nor background.
 
@@ -20,7 +21,8 @@ from __future__ import annotations
 
 import contextlib
 import io
-import json
+import math
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -33,7 +35,9 @@ from pycocotools.coco import COCO
 from scene3d.annotate import tight_box
 from scene3d.detection.backends import Batch
 from scene3d.detection.params import AugmentParams
-from scene3d.errors import InputError
+from scene3d.errors import InputError, excerpt
+from scene3d.io.bop import is_bop_folder, read_bop_test
+from scene3d.io.files import read_json_object
 from scene3d.io.images import read_rgb
 
 PAD_GREY = 114
@@ -41,15 +45,158 @@ PAD_GREY = 114
 
 
 def load_coco(folder: Path) -> COCO:
-    """pycocotools' COCO of ``folder/coco.json`` (quietly); InputError if it is missing or broken."""
+    """pycocotools' COCO of ``folder/coco.json`` (quietly), or, for a BOP scene, split or dataset
+    folder without one, of the dataset scene3d.io.bop.read_bop_test builds from it (file names
+    relative to ``folder``); either way checked by check_coco. InputError if neither is there
+    or it is broken."""
     path = Path(folder) / "coco.json"
     if not path.is_file():
-        raise InputError(folder, "has no coco.json (not a COCO dataset folder)")
-    try:
-        with contextlib.redirect_stdout(io.StringIO()):
-            return COCO(str(path))
-    except (ValueError, KeyError, TypeError, json.JSONDecodeError) as error:
-        raise InputError(path, f"is not a COCO annotation file ({error})") from None
+        if is_bop_folder(folder):
+            return _indexed(check_coco(read_bop_test(folder), Path(folder)))
+        if path.is_dir():
+            raise InputError(path, "is a folder, not a COCO annotation file")
+        raise InputError(folder, "has no coco.json (not a COCO dataset folder) nor a BOP scene_gt_info.json")
+    dataset = read_json_object(path)  # bounded in size and nesting, a key given twice refused
+    return _indexed(check_coco(dataset, path))
+
+
+def _indexed(dataset: dict) -> COCO:
+    """pycocotools' COCO of a checked dataset dict, its index built quietly."""
+    coco = COCO()
+    coco.dataset = dataset
+    with contextlib.redirect_stdout(io.StringIO()):
+        coco.createIndex()
+    return coco
+
+
+_NOTED: set[tuple[str, str]] = set()
+"""The notes check_coco has printed in this process (each once, however often a set is read)."""
+
+
+def _note(where: Path, text: str) -> None:
+    if (str(where), text) not in _NOTED:
+        _NOTED.add((str(where), text))
+        print(f"scene3d: note: {where}: {text}", file=sys.stderr)
+
+
+def _is_int(value: object) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _is_number(value: object) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def _entries(dataset: dict, key: str, where: Path) -> list[dict]:
+    entries = dataset.get(key)
+    if not isinstance(entries, list):
+        raise InputError(
+            where,
+            f"has no {key!r} list (a COCO file needs 'images', 'annotations' and 'categories' lists)"
+            if entries is None
+            else f"{key!r} must be a list, got {excerpt(entries)}",
+        )
+    for index, entry in enumerate(entries):
+        if not isinstance(entry, dict):
+            raise InputError(where, f"{key}[{index}] must be an object, got {excerpt(entry)}")
+    return entries
+
+
+def _ids(entries: list[dict], key: str, where: Path) -> set[int]:
+    """The integer ``id`` of every entry, each once; InputError naming the first bad one."""
+    ids: set[int] = set()
+    for index, entry in enumerate(entries):
+        value = entry.get("id")
+        if not _is_int(value):
+            got = "none" if value is None else excerpt(value)
+            raise InputError(where, f"{key}[{index}] has no integer 'id' (got {got})")
+        if value in ids:
+            raise InputError(where, f"{key}[{index}] has the id {value} of an earlier entry")
+        ids.add(value)
+    return ids
+
+
+def image_files(coco: COCO, folder: Path) -> dict[int, Path]:
+    """The file of every image of a checked COCO dataset of ``folder``, by image id; InputError
+    naming the annotation file and the image if one is missing (before any is read)."""
+    where = Path(folder) / "coco.json" if (Path(folder) / "coco.json").is_file() else Path(folder)
+    files = {}
+    for image in coco.loadImgs(sorted(coco.getImgIds())):
+        path = Path(folder) / image["file_name"]
+        if not path.is_file():
+            missing = "is a folder, not an image" if path.is_dir() else "is missing"
+            raise InputError(where, f"the image file {image['file_name']} of image {image['id']} {missing}")
+        files[image["id"]] = path
+    return files
+
+
+def check_coco(dataset: dict, where: Path) -> dict:
+    """The detection dataset ``dataset`` (read from ``where``) checked,
+    with the boxes that cannot be scored or trained on left out and counted in a note.
+
+    One-line InputError naming ``where``: a missing or non-list ``images``, ``annotations`` or
+    ``categories``; an entry without an integer ``id`` (or with one taken); a category without
+    a name; an image without ``file_name`` (image_files checks the files); an annotation without
+    ``image_id``, ``category_id`` or ``bbox``, naming an image or category not in the file, or
+    whose bbox is not 4 finite numbers. Left out, with a note on stderr saying how many: boxes
+    with a negative width or height, and objects (not ignore regions) with a zero one (ignore
+    regions of no size match nothing and are kept, as scene3d.io.bop writes them). An
+    annotation without ``area`` gets its box's (a note says how many)."""
+    images = _entries(dataset, "images", where)
+    annotations = _entries(dataset, "annotations", where)
+    categories = _entries(dataset, "categories", where)
+    category_ids = _ids(categories, "categories", where)
+    for index, category in enumerate(categories):
+        if not isinstance(category.get("name"), str) or not category["name"]:
+            raise InputError(where, f"categories[{index}] has no 'name'")
+    image_ids = _ids(images, "images", where)
+    for index, image in enumerate(images):
+        name = image.get("file_name")
+        if not isinstance(name, str) or not name or "\0" in name:
+            raise InputError(where, f"images[{index}] (id {image['id']}) has no 'file_name'")
+    _ids(annotations, "annotations", where)
+    kept, negative, flat, no_area = [], 0, 0, 0
+    for index, annotation in enumerate(annotations):
+        named = f"annotations[{index}] (id {annotation['id']})"
+        for key, known in (("image_id", image_ids), ("category_id", category_ids)):
+            value = annotation.get(key)
+            if value is None:
+                raise InputError(where, f"{named} has no {key!r}")
+            if value not in known or not _is_int(value):
+                raise InputError(
+                    where, f"{named}: {key} {excerpt(value)} is not among the file's {key[:-3]}s"
+                )
+        box = annotation.get("bbox")
+        if box is None:
+            raise InputError(where, f"{named} has no 'bbox'")
+        if (
+            not isinstance(box, list)
+            or len(box) != 4
+            or not all(
+                isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in box
+            )
+        ):
+            raise InputError(
+                where, f"{named}: bbox must be 4 finite numbers [x, y, w, h], got {excerpt(box)}"
+            )
+        ignore = bool(annotation.get("iscrowd") or annotation.get("ignore"))
+        if box[2] < 0 or box[3] < 0:
+            negative += 1
+            continue
+        if not ignore and (box[2] == 0 or box[3] == 0):
+            flat += 1
+            continue
+        if not _is_number(annotation.get("area")):
+            annotation = {**annotation, "area": float(box[2] * box[3])}
+            no_area += 1
+        kept.append(annotation)
+    if negative:
+        _note(where, f"{negative} box(es) with a negative width or height left out")
+    if flat:
+        _note(where, f"{flat} object box(es) of zero width or height left out")
+    if no_area:
+        _note(where, f"{no_area} annotation(s) without an 'area' given their box's")
+    return {**dataset, "annotations": kept} if len(kept) < len(annotations) or no_area else dataset
 
 
 @dataclass(frozen=True, eq=False)
@@ -102,8 +249,9 @@ def read_detection_set(folder: Path, categories: tuple[str, ...]) -> DetectionSe
     by_name = {c["name"]: c["id"] for c in coco.loadCats(coco.getCatIds())}
     index = {by_name[name]: i for i, name in enumerate(categories) if name in by_name}
     images = []
+    files = image_files(coco, folder)
     for image in coco.loadImgs(sorted(coco.getImgIds())):
-        rgb = read_rgb(Path(folder) / image["file_name"])
+        rgb = read_rgb(files[image["id"]])
         objects = tuple(
             LabelledObject(
                 index[a["category_id"]],
@@ -187,7 +335,7 @@ def draw_transform(
     params: AugmentParams,
 ) -> Transform:
     """A random training Transform of an image of ``image_hw`` (see the module docstring)."""
-    scale = float(rng.uniform(*params.scale))
+    scale = params.resolution * float(rng.uniform(*params.scale))
     window_w, window_h = params.input_size[0] / scale, params.input_size[1] / scale
     height, width = image_hw
     targets = [o for o in objects if not o.ignore]
@@ -246,7 +394,8 @@ def transform_objects(
 
 
 def jitter_colour(rgb: np.ndarray, rng: np.random.Generator, params: AugmentParams) -> np.ndarray:
-    """float32 (H, W, 3) in [0, 1]: uint8 ``rgb`` with brightness, contrast, saturation and noise jitter."""
+    """float32 (H, W, 3) in [0, 1]: uint8 ``rgb`` with brightness, contrast, saturation and noise
+    jitter, then (where the params ask for them) a hue turn and a blur."""
     brightness = float(rng.uniform(1 - params.brightness, 1 + params.brightness))
     contrast = float(rng.uniform(1 - params.contrast, 1 + params.contrast))
     saturation = float(rng.uniform(1 - params.saturation, 1 + params.saturation))
@@ -255,8 +404,23 @@ def jitter_colour(rgb: np.ndarray, rng: np.random.Generator, params: AugmentPara
     image = image * contrast + (1 - contrast) * float(image.mean())
     grey = image.mean(axis=2, keepdims=True)
     image = image * saturation + grey * (1 - saturation)
+    if params.hue > 0:
+        image = image @ hue_rotation(float(rng.uniform(-params.hue, params.hue))).T
+    if params.blur_sigma > 0:
+        blur = float(rng.uniform(0.0, params.blur_sigma))
+        if blur > 0.1:
+            image = cv2.GaussianBlur(image, (0, 0), blur)
     image += rng.standard_normal(image.shape, dtype=np.float32) * sigma
     return np.clip(image, 0.0, 1.0, out=image)
+
+
+def hue_rotation(degrees: float) -> np.ndarray:
+    """The float32 (3, 3) matrix turning RGB colours by ``degrees`` about the grey axis (greys
+    and each colour's mean stay as they are)."""
+    axis = np.full(3, 1 / np.sqrt(3))
+    cos, sin = np.cos(np.radians(degrees)), np.sin(np.radians(degrees))
+    cross = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return (cos * np.eye(3) + sin * cross + (1 - cos) * np.outer(axis, axis)).astype(np.float32)
 
 
 def training_batch(

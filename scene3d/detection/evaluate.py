@@ -21,12 +21,13 @@ import io
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+import cv2
 import numpy as np
 import torch
 from pycocotools.coco import COCO
 from pycocotools.cocoeval import COCOeval
 
-from scene3d.detection.data import load_coco
+from scene3d.detection.data import image_files, load_coco
 from scene3d.detection.train import TrainedModel, load_model
 from scene3d.errors import InputError
 from scene3d.io.files import json_bytes, write_bytes_atomic
@@ -39,17 +40,30 @@ IOU_THRESHOLDS = np.linspace(0.5, 0.95, 10)
 MAX_DETECTIONS = 100
 
 
+def detect(model: TrainedModel, rgb: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """The model's detections in one uint8 (H, W, 3) RGB image, seen at the model's resolution:
+    [(boxes (K, 4) xywh in the image's own pixels, scores (K,), 0-based labels (K,))]."""
+    if model.resolution != 1.0:
+        height, width = rgb.shape[:2]
+        size = (max(1, round(width * model.resolution)), max(1, round(height * model.resolution)))
+        rgb = cv2.resize(rgb, size, interpolation=cv2.INTER_AREA)
+    tensor = torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1)[None].float() / 255.0
+    found = model.backend.detect(model.network, tensor)
+    if model.resolution != 1.0:
+        found = [(boxes / model.resolution, scores, labels) for boxes, scores, labels in found]
+    return found
+
+
 def predict(model: TrainedModel, folder: Path) -> list[dict]:
     """COCO-format detections (image_id, category_id of the folder's coco.json, bbox, score) on
     every image of the folder at its own size."""
     coco = load_coco(folder)
     by_name = {c["name"]: c["id"] for c in coco.loadCats(coco.getCatIds())}
     detections = []
+    files = image_files(coco, folder)  # every image there before any is read
     with torch.no_grad():
         for info in coco.loadImgs(sorted(coco.getImgIds())):
-            rgb = read_rgb(Path(folder) / info["file_name"])
-            tensor = torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1)[None].float() / 255.0
-            ((boxes, scores, labels),) = model.backend.detect(model.network, tensor)
+            ((boxes, scores, labels),) = detect(model, read_rgb(files[info["id"]]))
             for box, score, label in zip(boxes, scores, labels, strict=True):
                 name = model.categories[int(label)]
                 if name in by_name and score > 0.01:
@@ -105,13 +119,30 @@ class ImageEvals:
     scene_ids: dict[int, str | None]
 
 
-def image_evals(coco: COCO, detections: list[dict], categories: tuple[str, ...]) -> ImageEvals:
-    """COCOeval's per-image matches of ``detections`` against ``coco``, over the model's
-    ``categories`` that the test set has."""
+def scored_category_ids(coco: COCO, categories: tuple[str, ...], where: str = "test set") -> dict[str, int]:
+    """The COCO ids of the model's ``categories`` that the test set has, by name; InputError
+    naming ``where`` if it has none of them, or no ground truth of them that counts (COCOeval
+    ignores ``iscrowd`` annotations: BOP's objects under 10% visible, say)."""
     by_name = {c["name"]: c["id"] for c in coco.loadCats(coco.getCatIds())}
     names = [n for n in categories if n in by_name]
     if not names:
-        raise InputError("test set", f"has none of the model's categories ({', '.join(categories)})")
+        raise InputError(where, f"has none of the model's categories ({', '.join(categories)})")
+    wanted = {by_name[n] for n in names}
+    if not any(
+        a["category_id"] in wanted and not a.get("iscrowd") for a in coco.dataset.get("annotations", [])
+    ):
+        raise InputError(
+            where,
+            f"has no objects to score (no ground truth of {', '.join(names)} that is not crowd or ignored)",
+        )
+    return {n: by_name[n] for n in names}
+
+
+def image_evals(coco: COCO, detections: list[dict], categories: tuple[str, ...]) -> ImageEvals:
+    """COCOeval's per-image matches of ``detections`` against ``coco``, over the model's
+    ``categories`` that the test set has (InputError as scored_category_ids says)."""
+    by_name = scored_category_ids(coco, categories)
+    names = list(by_name)
     cat_ids = sorted(by_name[n] for n in names)  # COCOeval sorts its categories by id
     ordered = tuple(next(n for n in names if by_name[n] == cat_id) for cat_id in cat_ids)
     image_ids = tuple(sorted(coco.getImgIds()))
@@ -198,8 +229,10 @@ def evaluate(coco: COCO, detections: list[dict], categories: tuple[str, ...]) ->
 def run_evaluation(model_path: Path, test_folder: Path, out: Path | None = None) -> Evaluation:
     """Evaluate a checkpoint on a COCO folder; write the detections and metrics to ``out`` if given."""
     model = load_model(model_path)
+    coco = load_coco(test_folder)
+    scored_category_ids(coco, model.categories, str(test_folder))  # refused before detecting
     detections = predict(model, test_folder)
-    evaluation = evaluate(load_coco(test_folder), detections, model.categories)
+    evaluation = evaluate(coco, detections, model.categories)
     if out is not None:
         write_bytes_atomic(out / "detections.json", json_bytes(detections))
         write_bytes_atomic(out / "metrics.json", json_bytes(asdict(evaluation)))

@@ -68,8 +68,12 @@ class Experiment:
         synthetic_tests: per training-set name, its own held-out synthetic test set (``{seed}``
             allowed).
         seeds: every row is trained once per seed.
+        seeds_of: training sets trained with other seeds than ``seeds`` (e.g. one seed for
+            ablations); ``{seed}`` in their folders stands for these.
         training: the training parameters of every model (their seed is replaced by each seed).
         difference: (A, B): the bootstrap interval of mAP@0.5(A) - mAP@0.5(B) on the first test set.
+        against: more training sets X compared with the difference's A the same way (A - X each,
+            e.g. ablations), written to ``differences.json`` and the table.
         bootstrap_resamples, bootstrap_seed: how the test images are resampled.
     """
 
@@ -81,8 +85,10 @@ class Experiment:
     real_with: tuple[str, ...] | None = None
     synthetic_tests: dict[str, Path] = field(default_factory=dict)
     seeds: tuple[int, ...] = (0,)
+    seeds_of: dict[str, tuple[int, ...]] = field(default_factory=dict)
     training: TrainParams = field(default_factory=TrainParams)
     difference: tuple[str, str] | None = None
+    against: tuple[str, ...] = ()
     bootstrap_resamples: int = 1000
     bootstrap_seed: int = 0
 
@@ -90,12 +96,12 @@ class Experiment:
         """InputError (naming ``where``) for names and values that do not fit together."""
         if not self.train_sets or not self.tests:
             raise InputError(where, "train_sets and tests each need at least one entry")
-        if not self.seeds or len(set(self.seeds)) != len(self.seeds) or min(self.seeds) < 0:
-            raise InputError(where, f"seeds: expected distinct non-negative integers, got {list(self.seeds)}")
-        if self.training.iterations < 1 or self.training.batch < 1 or self.bootstrap_resamples < 1:
-            raise InputError(
-                where, "training.iterations, training.batch and bootstrap_resamples must be positive"
-            )
+        for key, seeds in (("seeds", self.seeds), *((f"seeds_of.{n}", s) for n, s in self.seeds_of.items())):
+            if not seeds or len(set(seeds)) != len(seeds) or min(seeds) < 0:
+                raise InputError(where, f"{key}: expected distinct non-negative integers, got {list(seeds)}")
+        self.training.validate(where, "training.")
+        if self.bootstrap_resamples < 1:
+            raise InputError(where, "bootstrap_resamples must be positive")
         if any(not 0 < p <= 100 for p in self.real_percents):
             raise InputError(
                 where, f"real_percents: each must be in (0, 100], got {list(self.real_percents)}"
@@ -104,10 +110,14 @@ class Experiment:
             ("synthetic_tests", list(self.synthetic_tests)),
             ("real_with", list(self.real_with or ())),
             ("difference", list(self.difference or ())),
+            ("against", list(self.against)),
+            ("seeds_of", list(self.seeds_of)),
         ):
             unknown = [n for n in names if n not in self.train_sets]
             if unknown:
                 raise InputError(where, f"{key}: {', '.join(unknown)} is not among train_sets")
+        if self.against and self.difference is None:
+            raise InputError(where, "against: needs a difference: [A, B] whose A it compares with")
 
 
 def read_experiment(path: Path) -> Experiment:
@@ -161,7 +171,7 @@ def _models(experiment: Experiment) -> list[_Model]:
     models = [
         _Model(name, seed, (seeded(folder, seed),))
         for name, folder in experiment.train_sets.items()
-        for seed in experiment.seeds
+        for seed in experiment.seeds_of.get(name, experiment.seeds)
     ]
     if experiment.real_train is not None:
         combined = experiment.real_with if experiment.real_with is not None else tuple(experiment.train_sets)
@@ -199,7 +209,11 @@ def run_experiment(
     ``out/table.md``, ``out/difference.json`` (with ``difference``) and each model's folder
     ``out/models/<row>/seed_<s>/``. Returns the rows and the difference."""
     folders = [*experiment.tests.values()]
-    folders += [seeded(f, s) for f in experiment.train_sets.values() for s in experiment.seeds]
+    folders += [
+        seeded(f, s)
+        for n, f in experiment.train_sets.items()
+        for s in experiment.seeds_of.get(n, experiment.seeds)
+    ]
     if experiment.real_train is not None:
         folders.append(experiment.real_train)
     categories = dataset_categories(folders)
@@ -244,10 +258,8 @@ def run_experiment(
                     )
             if test_name == next(iter(experiment.tests)):
                 first_test_evals.setdefault(model.name, []).append(evals)
-    difference = None
-    if experiment.difference is not None:
-        a, b = experiment.difference
-        difference = paired_bootstrap(
+    differences = [
+        paired_bootstrap(
             a,
             first_test_evals[a],
             b,
@@ -255,10 +267,25 @@ def run_experiment(
             experiment.bootstrap_resamples,
             experiment.bootstrap_seed,
         )
+        for a, b in _compared(experiment)
+    ]
+    difference = differences[0] if differences else None
+    if difference is not None:
         write_bytes_atomic(out / "difference.json", json_bytes(asdict(difference)))
+    if experiment.against:
+        write_bytes_atomic(out / "differences.json", json_bytes([asdict(d) for d in differences]))
     write_bytes_atomic(out / "results.json", json_bytes([asdict(r) for r in rows]))
-    write_bytes_atomic(out / "table.md", (table_markdown(rows) + difference_markdown(difference)).encode())
+    table = table_markdown(rows) + "".join(difference_markdown(d) for d in differences)
+    write_bytes_atomic(out / "table.md", table.encode())
     return rows, difference
+
+
+def _compared(experiment: Experiment) -> list[tuple[str, str]]:
+    """The (A, B) pairs the bootstrap compares: the difference, then A against each of ``against``."""
+    if experiment.difference is None:
+        return []
+    a, b = experiment.difference
+    return [(a, b), *((a, x) for x in experiment.against if x != b)]
 
 
 def _count_images(folders: list[Path], model: _Model) -> int:

@@ -6,7 +6,11 @@ detector; MODELS the detector names. Both records are read from YAML by scene3d.
 
 from __future__ import annotations
 
+import math
+import os
 from dataclasses import dataclass, field
+
+from scene3d.errors import InputError
 
 TORCHVISION_MODELS = (
     "fasterrcnn_mobilenet_v3_large_320_fpn",
@@ -15,8 +19,34 @@ TORCHVISION_MODELS = (
     "ssdlite320_mobilenet_v3_large",
     "ssd300_vgg16",
 )
-MODELS = ("centernet", *TORCHVISION_MODELS)
+MODELS = ("centernet", "centernet_lite0", *TORCHVISION_MODELS)
 """Detector names ``scene3d train --model`` takes."""
+
+BATCH_RANGE = (1, 256)
+"""Smallest and largest ``batch`` (crops per training batch)."""
+INPUT_SIDE_RANGE = (32, 4096)
+"""Smallest and largest side of ``input_size``, pixels."""
+WIDTH_RANGE = (4, 512)
+"""Smallest and largest CenterNet channel ``width``."""
+ITERATIONS_RANGE = (1, 10**7)
+"""Fewest and most training ``iterations``."""
+MAX_LR = 10.0
+"""Largest learning rate accepted (the default is 2e-3)."""
+BATCH_MEMORY_SHARE = 16
+"""A batch's float32 input tensor may take at most 1/BATCH_MEMORY_SHARE of the machine's memory
+(the network's activations take many times more)."""
+
+
+def machine_memory() -> int:
+    """The machine's physical memory in bytes (0 where the system does not say)."""
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return 0
+
+
+def _outside(value: int, bounds: tuple[int, int]) -> bool:
+    return not bounds[0] <= value <= bounds[1]
 
 
 @dataclass(frozen=True)
@@ -31,6 +61,12 @@ class AugmentParams:
         brightness, contrast, saturation: each varies by up to this factor either way.
         noise_sigma: Gaussian noise of up to this standard deviation (colours in [0, 1]).
         min_kept: an object cut to less than this share of its scaled area is an ignore region.
+        hue: the hue turns by up to this many degrees either way.
+        blur_sigma: a Gaussian blur of up to this standard deviation (output pixels), drawn
+            uniformly; 0 is no blur.
+        resolution: the detector's working resolution as a factor of the images' own: training
+            crops are drawn at ``resolution`` times the random scale, and images to detect in
+            are resized by it (boxes are given back in the images' own pixels).
     """
 
     input_size: tuple[int, int] = (320, 240)
@@ -42,6 +78,17 @@ class AugmentParams:
     saturation: float = 0.2
     noise_sigma: float = 0.02
     min_kept: float = 0.3
+    hue: float = 0.0
+    blur_sigma: float = 0.0
+    resolution: float = 1.0
+
+    def problem(self) -> tuple[str, str] | None:
+        """The first setting out of bounds as (field, reason), or None (see INPUT_SIDE_RANGE)."""
+        low, high = INPUT_SIDE_RANGE
+        if any(_outside(side, INPUT_SIDE_RANGE) for side in self.input_size):
+            width, height = self.input_size
+            return "input_size", f"each side must be {low}-{high} pixels, got {width}x{height}"
+        return None
 
 
 @dataclass(frozen=True)
@@ -52,7 +99,8 @@ class TrainParams:
         iterations, batch: the budget, ``iterations`` batches of ``batch`` crops.
         lr, weight_decay: AdamW's, with a cosine decay of the learning rate to 0.
         seed: seeds every random draw (weights, batches, augmentation).
-        model: a scene3d.detection.backends name; ``width`` is CenterNet's channel width.
+        model: a scene3d.detection.backends name; ``width`` is CenterNet's channel width (the
+            head's, for centernet_lite0).
         init_weights: a weights file a torchvision detector starts from.
         augment: the training augmentation, and with it the input size.
     """
@@ -66,3 +114,36 @@ class TrainParams:
     width: int = 32
     init_weights: str | None = None
     augment: AugmentParams = field(default_factory=AugmentParams)
+
+    def problem(self) -> tuple[str, str] | None:
+        """The first setting out of bounds as (field, reason), or None: the ranges above, a
+        finite positive learning rate, and a batch whose input tensor fits the machine."""
+        for name, value, bounds in (
+            ("iterations", self.iterations, ITERATIONS_RANGE),
+            ("batch", self.batch, BATCH_RANGE),
+            ("width", self.width, WIDTH_RANGE),
+        ):
+            if _outside(value, bounds):
+                return name, f"must be {bounds[0]}-{bounds[1]}, got {value}"
+        if not (math.isfinite(self.lr) and 0 < self.lr <= MAX_LR):
+            return "lr", f"must be a number above 0 and at most {MAX_LR:g}, got {self.lr}"
+        augment = self.augment.problem()
+        if augment is not None:
+            return f"augment.{augment[0]}", augment[1]
+        width, height = self.augment.input_size
+        tensor = self.batch * 3 * width * height * 4
+        memory = machine_memory()
+        if memory and tensor > memory // BATCH_MEMORY_SHARE:
+            return "augment.input_size", (
+                f"a batch of {self.batch} crops of {width}x{height} takes {tensor / 2**30:.1f} GiB as "
+                f"float32, more than 1/{BATCH_MEMORY_SHARE} of this machine's {memory / 2**30:.0f} GiB; "
+                "use a smaller batch or input size"
+            )
+        return None
+
+    def validate(self, where: str, prefix: str = "") -> None:
+        """InputError naming ``where`` and the key (``prefix`` + field) for a setting out of
+        bounds (see problem)."""
+        problem = self.problem()
+        if problem is not None:
+            raise InputError(where, f"{prefix}{problem[0]}: {problem[1]}")

@@ -30,6 +30,7 @@ from scene3d.detection.data import (
     DetectionSet,
     concatenate,
     dataset_categories,
+    load_coco,
     read_detection_set,
     training_batch,
 )
@@ -48,7 +49,8 @@ def train(data: DetectionSet, params: TrainParams, progress: bool = False) -> tu
     torch.set_flush_denormal(True)  # denormals slowed training down over time on this CPU
     detector = backend(params.model, params.width, params.init_weights)
     model = detector.build(len(data.categories))
-    optimiser = torch.optim.AdamW(model.parameters(), lr=params.lr, weight_decay=params.weight_decay)
+    trained = [p for p in model.parameters() if p.requires_grad]  # a pretrained stem stays as it is
+    optimiser = torch.optim.AdamW(trained, lr=params.lr, weight_decay=params.weight_decay)
     schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimiser, params.iterations)
     losses = []
     model.train()
@@ -58,14 +60,17 @@ def train(data: DetectionSet, params: TrainParams, progress: bool = False) -> tu
 
     # the next batch is made in a thread while the model trains on this one (one producer, so
     # the batches and the random draws come in the same order as without it)
-    with concurrent.futures.ThreadPoolExecutor(1) as producer:
-        upcoming = producer.submit(next_batch)
-        for iteration in tqdm(range(params.iterations), unit="batch", disable=not progress):
-            batch = upcoming.result()
-            if iteration + 1 < params.iterations:
-                upcoming = producer.submit(next_batch)
-            losses.append(_step(detector, model, optimiser, batch))
-            schedule.step()
+    try:
+        with concurrent.futures.ThreadPoolExecutor(1) as producer:
+            upcoming = producer.submit(next_batch)
+            for iteration in tqdm(range(params.iterations), unit="batch", disable=not progress):
+                batch = upcoming.result()
+                if iteration + 1 < params.iterations:
+                    upcoming = producer.submit(next_batch)
+                losses.append(_step(detector, model, optimiser, batch))
+                schedule.step()
+    finally:  # the process's floating point is left as it was found (the default: denormals kept)
+        torch.set_flush_denormal(False)
     return model, losses
 
 
@@ -89,15 +94,21 @@ def save_model(model: nn.Module, categories: tuple[str, ...], params: TrainParam
 
 @dataclass(frozen=True, eq=False)
 class TrainedModel:
-    """A detector ready to detect: the network, its backend and the category names it knows."""
+    """A detector ready to detect: the network, its backend, the category names it knows and
+    the resolution it works at (a factor of the images' own, AugmentParams.resolution)."""
 
     network: nn.Module
     backend: Backend
     categories: tuple[str, ...]
+    resolution: float = 1.0
 
 
 def load_model(path: Path) -> TrainedModel:
     """A checkpoint written by save_model; InputError if it is not one."""
+    if Path(path).is_dir():
+        raise InputError(path, "is a folder, not a model file (name the model.pt in it)")
+    if not Path(path).exists():
+        raise InputError(path, "no such model file")
     try:
         with warnings.catch_warnings():  # torch warns about what it cannot read, then raises
             warnings.simplefilter("ignore")
@@ -108,7 +119,7 @@ def load_model(path: Path) -> TrainedModel:
         model.load_state_dict(saved["state"])
     except (OSError, RuntimeError, KeyError, TypeError, EOFError, pickle.UnpicklingError) as error:
         raise InputError(path, f"is not a scene3d detector checkpoint ({type(error).__name__})") from None
-    return TrainedModel(model.eval(), detector, tuple(saved["categories"]))
+    return TrainedModel(model.eval(), detector, tuple(saved["categories"]), params.augment.resolution)
 
 
 def fingerprint(params: TrainParams, sources: list[str], folders: list[Path]) -> str:
@@ -116,7 +127,11 @@ def fingerprint(params: TrainParams, sources: list[str], folders: list[Path]) ->
     (``sources``) and the annotation files of the ``folders`` it came from."""
     digest = hashlib.sha256(json_bytes({"params": asdict(params), "sources": sources}))
     for folder in folders:
-        digest.update(hashlib.sha256((Path(folder) / "coco.json").read_bytes()).digest())
+        annotations = Path(folder) / "coco.json"
+        if annotations.is_file():
+            digest.update(hashlib.sha256(annotations.read_bytes()).digest())
+        else:  # a folder read another way (a BOP split): what pycocotools made of it
+            digest.update(hashlib.sha256(json_bytes(load_coco(folder).dataset)).digest())
     return digest.hexdigest()
 
 

@@ -25,6 +25,7 @@ from tqdm import tqdm
 
 from scene3d.errors import InputError, excerpt
 from scene3d.io.files import (
+    check_output_dir,
     file_sha256,
     read_json_object,
     read_limited,
@@ -231,17 +232,25 @@ def load_objects(names: list[str], data: Path | None = None) -> list[ObjectAsset
     return assets
 
 
+def object_target(name: str, data: Path | None = None, overwrite: bool = False) -> Path:
+    """The catalog folder an imported object ``name`` goes to; InputError if the name is
+    invalid or built-in, or (without ``overwrite``) already taken."""
+    if not is_name(name):
+        raise InputError(
+            f"object {excerpt(name)}", "not a valid name (lowercase letters, digits, '_' and '-')"
+        )
+    if name in _builtin_object_names() or name in TEXTURE_VARIANTS:
+        raise InputError(f"object {name!r}", "is a built-in object name; choose another name")
+    target = data_dir(data) / "objects" / name
+    check_output_dir(target, overwrite)
+    return target
+
+
 def import_object(
     asset: ObjectAsset, source: dict, data: Path | None = None, overwrite: bool = False
 ) -> Path:
     """Store an imported asset in the catalog under its name."""
-    if not is_name(asset.name):
-        raise InputError(
-            f"object {excerpt(asset.name)}", "not a valid name (lowercase letters, digits, '_' and '-')"
-        )
-    if asset.name in _builtin_object_names() or asset.name in TEXTURE_VARIANTS:
-        raise InputError(f"object {asset.name!r}", "is a built-in object name; choose another name")
-    target = data_dir(data) / "objects" / asset.name
+    target = object_target(asset.name, data, overwrite)
     with staged_dir(target, overwrite) as staging:
         save_object(asset, staging, source)
     return target

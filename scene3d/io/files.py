@@ -16,6 +16,7 @@ import hashlib
 import json
 import math
 import os
+import re
 import shutil
 import stat
 import tempfile
@@ -24,7 +25,7 @@ from pathlib import Path
 
 import yaml
 
-from scene3d.errors import InputError, JobError, excerpt, key_text, one_line, stop_signals_blocked
+from scene3d.errors import InputError, JobError, excerpt, key_text, one_line, refused, stop_signals_blocked
 
 MAX_JSON_BYTES = 16 << 20
 """Largest JSON file read (descriptions and records are a few kB)."""
@@ -50,7 +51,7 @@ def write_chunks_atomic(path: Path, chunks: Iterable[bytes]) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
     except OSError as error:
-        raise JobError(path, f"cannot write ({error.strerror})") from None
+        raise refused(path, "cannot write", error) from None
     try:
         with os.fdopen(fd, "wb") as handle:
             for chunk in chunks:
@@ -60,7 +61,7 @@ def write_chunks_atomic(path: Path, chunks: Iterable[bytes]) -> None:
     except BaseException as error:
         Path(tmp).unlink(missing_ok=True)
         if isinstance(error, OSError):
-            raise JobError(path, f"cannot write ({error.strerror})") from None
+            raise refused(path, "cannot write", error) from None
         raise
 
 
@@ -118,12 +119,80 @@ def read_limited(path: Path, limit: int, missing: str = "file not found") -> byt
         with open(path, "rb") as handle:
             data = handle.read(limit + 1)
     except FileNotFoundError:
-        raise InputError(path, missing) from None
+        raise _missing(path, missing) from None
+    except NotADirectoryError:
+        raise InputError(path, "cannot be read (a file stands where a folder of its path belongs)") from None
     except OSError as error:
         raise InputError(path, f"cannot be read ({error.strerror})") from None
     if len(data) > limit:
         raise InputError(path, f"is more than the {limit} bytes accepted")
     return data
+
+
+def _missing(path: Path, missing: str) -> InputError:
+    """The InputError for a missing ``path``: about the nearest missing folder of its path
+    when that is what is missing ("no such folder"), else about the file (``missing``)."""
+    parent = path.parent
+    if not parent.exists() and not parent.is_symlink():
+        while not parent.parent.exists() and parent.parent != parent:
+            parent = parent.parent
+        return InputError(parent, "no such folder")
+    return InputError(path, missing)
+
+
+def numbered_name(parent: Path, stem: str, number: int) -> Path:
+    """``parent/stem-NNN``: a default output folder's name (three digits or more)."""
+    return Path(parent) / f"{stem}-{number:03d}"
+
+
+@contextlib.contextmanager
+def numbered_output(parent: Path, stem: str) -> Iterator[Path]:
+    """Yield a fresh output folder name ``parent/stem-NNN``, the number one past every one
+    taken (by a folder, a file, a staging folder or a reservation), for a command given no
+    ``--out``. The name is reserved for the block by creating ``parent/.stem-NNN.reserved``
+    (mkdir is atomic, so two commands never get one name; a taken number is skipped and the
+    next tried), and never names anything that already exists, even an empty folder. The
+    output itself is still written by staged_dir, complete or not at all; the reservation
+    is removed at the end of the block."""
+    parent = Path(parent)
+    created = not os.path.lexists(parent)
+    make_folder(parent)
+    try:
+        yield from _reserve_numbered(parent, stem)
+    finally:
+        if created:  # a command that wrote nothing leaves no empty out/ behind
+            with contextlib.suppress(OSError):
+                parent.rmdir()
+
+
+def _reserve_numbered(parent: Path, stem: str) -> Iterator[Path]:
+    """numbered_output's search and reservation in the existing folder ``parent``."""
+    try:
+        names = os.listdir(parent)
+    except OSError as error:
+        raise InputError(parent, f"cannot be read ({error.strerror})") from None
+    pattern = re.compile(rf"\.?{re.escape(stem)}-(\d+)(?:\..*)?")
+    taken = [int(m.group(1)) for name in names if (m := pattern.fullmatch(name))]
+    number = max(taken, default=0) + 1
+    for _ in range(1000):
+        out = numbered_name(parent, stem, number)
+        reservation = parent / f".{out.name}.reserved"
+        number += 1
+        try:
+            reservation.mkdir()
+        except FileExistsError:
+            continue
+        except OSError as error:
+            raise refused(reservation, "cannot create the folder", error) from None
+        try:
+            if os.path.lexists(out):
+                continue
+            yield out
+            return
+        finally:
+            with contextlib.suppress(OSError):
+                reservation.rmdir()
+    raise JobError(parent, f"found no free name {stem}-NNN in 1000 tries; name the output with --out")
 
 
 class _DuplicateKey(ValueError):
@@ -294,7 +363,7 @@ def make_folder(path: Path) -> None:
     except (FileExistsError, NotADirectoryError):
         raise InputError(path, "is not a folder (or a file is in its way)") from None
     except OSError as error:
-        raise JobError(path, f"cannot create the folder ({error.strerror})") from None
+        raise refused(path, "cannot create the folder", error) from None
 
 
 def folder_is_empty(out: Path) -> bool:
@@ -371,11 +440,11 @@ def staged_dir(out: Path, overwrite: bool) -> Iterator[Path]:
     try:
         staging.mkdir()
     except OSError as error:
-        raise JobError(final.parent, f"cannot create a folder here ({error.strerror})") from None
+        raise refused(final.parent, "cannot create a folder here", error) from None
     try:
         yield staging
         _swap_in(staging, final)
     except JobError as error:  # name the file by where it was going, not by the staging folder
-        raise JobError(error.where.replace(str(staging), str(final)), error.reason) from None
+        raise type(error)(error.where.replace(str(staging), str(final)), error.reason) from None
     finally:
         shutil.rmtree(staging, ignore_errors=True)

@@ -110,8 +110,10 @@ def _texture_failures() -> Iterator[list[str]]:
 
 
 def _load_trimesh(path: Path) -> trimesh.Trimesh:
+    if path.is_dir():
+        raise InputError(path, "is a folder, not a mesh file")
     if not path.is_file():
-        raise InputError(path, "file not found")
+        raise InputError(path, "file not found" if path.parent.is_dir() else "no such file or folder")
     if path.suffix.lower() not in {".obj", ".glb", ".gltf", ".ply"}:
         raise InputError(path, f"unsupported mesh format {path.suffix!r} (use OBJ, GLB/glTF or PLY)")
     with _texture_failures() as failures:
@@ -257,6 +259,11 @@ def refine_mask(
     return filled.astype(bool)
 
 
+MIN_OBJECT_SIDE_PX = 16
+MIN_OBJECT_PIXELS = 200
+"""The least a photographed crop's object may cover: smaller masks are specks, not views."""
+
+
 def read_crop_mask(path: Path, shape: tuple[int, int], object_is: str) -> np.ndarray:
     """A crop's boolean object mask from a mask image; ``object_is`` "black" (BigBird) or "white"."""
     raw = read_image(path)
@@ -270,6 +277,14 @@ def read_crop_mask(path: Path, shape: tuple[int, int], object_is: str) -> np.nda
     mask = ~white if object_is == "black" else white
     if not mask.any() or mask.all():
         raise InputError(path, f"mask has no {object_is} object pixels and background both")
+    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+    height, width = rows[-1] - rows[0] + 1, cols[-1] - cols[0] + 1
+    if min(height, width) < MIN_OBJECT_SIDE_PX or np.count_nonzero(mask) < MIN_OBJECT_PIXELS:
+        raise InputError(
+            path,
+            f"mask's object is {width}x{height} pixels ({np.count_nonzero(mask)} in all): too small to be a "
+            f"view of an object (at least {MIN_OBJECT_SIDE_PX} pixels a side and {MIN_OBJECT_PIXELS} in all)",
+        )
     return mask
 
 

@@ -102,13 +102,18 @@ def _checked_pose(where: Path, matrix: np.ndarray) -> np.ndarray:
     return matrix
 
 
+def _trajectory_text(path: Path) -> str:
+    """A trajectory file's text (InputError naming it if it is no text)."""
+    try:
+        return read_limited(path, MAX_TEXT_BYTES).decode("utf-8")
+    except UnicodeDecodeError:
+        raise InputError(path, "not a text file") from None
+
+
 def read_log_trajectory(path: Path) -> np.ndarray:
     """World-from-camera poses (N, 4, 4) of a Redwood/ICL ``.log`` file, in file order."""
     path = Path(path)
-    try:
-        lines = [line.split() for line in read_limited(path, MAX_TEXT_BYTES).decode("utf-8").splitlines()]
-    except UnicodeDecodeError:
-        raise InputError(path, "not a text file") from None
+    lines = [line.split() for line in _trajectory_text(path).splitlines()]
     lines = [line for line in lines if line]
     if not lines or len(lines) % 5:
         raise InputError(
@@ -143,13 +148,12 @@ def quaternion_pose(values: list[float]) -> np.ndarray:
 
 
 def read_tum_groundtruth(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    """Times (N,) and world-from-camera poses (N, 4, 4) of a TUM ``groundtruth.txt``."""
+    """Times (N,) and world-from-camera poses (N, 4, 4) of a TUM ``groundtruth.txt``; the
+    timestamps must increase strictly (a repeated or earlier one is refused naming its line)."""
     path = Path(path)
-    try:
-        text = read_limited(path, MAX_TEXT_BYTES).decode("utf-8")
-    except UnicodeDecodeError:
-        raise InputError(path, "not a text file") from None
+    text = _trajectory_text(path)
     times, poses = [], []
+    previous_line = 0
     for number, line in enumerate(text.splitlines(), start=1):
         fields = re.split(r"[\s,]+", line.strip())
         if not line.strip() or line.lstrip().startswith("#"):
@@ -160,7 +164,15 @@ def read_tum_groundtruth(path: Path) -> tuple[np.ndarray, np.ndarray]:
             raise InputError(path, f"line {number}: not numbers: {excerpt(line)}") from None
         if len(values) != 8 or not np.all(np.isfinite(values)) or np.linalg.norm(values[4:8]) < 1e-9:
             raise InputError(path, f"line {number}: expected 'timestamp tx ty tz qx qy qz qw'")
+        if times and values[0] <= times[-1]:
+            relation = "repeats" if values[0] == times[-1] else "is earlier than"
+            raise InputError(
+                path,
+                f"line {number}: timestamp {fields[0]} {relation} line {previous_line}'s; "
+                "a TUM trajectory's timestamps must increase",
+            )
         times.append(values[0])
+        previous_line = number
         poses.append(quaternion_pose(values[1:]))
     if not poses:
         raise InputError(path, "has no poses")
@@ -230,6 +242,29 @@ def read_redwood_sequence(
     return SequenceFiles(folder.name, frames, poses, f"given ({Path(trajectory).name})")
 
 
+def trajectory_format(path: Path) -> str:
+    """``"log"`` (Redwood/ICL: a line ``i j n`` then 4 rows of 4 numbers) or ``"tum"``
+    (lines ``timestamp tx ty tz qx qy qz qw``) by the file's first line that is not empty or a
+    ``#`` comment, whatever the file is called; InputError naming the file for neither."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(path, "is not a regular file" if path.exists() else "no such trajectory file")
+    for number, line in enumerate(_trajectory_text(path).splitlines(), start=1):
+        if not line.strip() or line.lstrip().startswith("#"):
+            continue
+        fields = re.split(r"[\s,]+", line.strip())
+        if len(fields) == 3 and all(re.fullmatch(r"[+-]?\d+", f) for f in fields):
+            return "log"
+        if len(fields) == 8:
+            return "tum"
+        raise InputError(
+            path,
+            f"line {number} is neither a Redwood/ICL .log trajectory ('i j n', then 4 rows of 4 "
+            f"numbers) nor a TUM one ('timestamp tx ty tz qx qy qz qw'): {excerpt(line)}",
+        )
+    raise InputError(path, "has no poses")
+
+
 def read_sequence_folder(folder: Path) -> SequenceFiles:
     """A scene3d sequence folder (``sequence.json``, see the module docstring)."""
     folder = Path(folder)
@@ -289,27 +324,29 @@ def read_sequence(
     path: Path, trajectory: Path | None = None, intrinsics: Intrinsics = PRIMESENSE_DEFAULT
 ) -> SequenceFiles:
     """The sequence in a folder, whichever of the formats it is (see the module docstring).
-    ``trajectory`` gives or replaces its poses: a Redwood ``.log`` (one pose per frame), or any
-    other name a TUM ``groundtruth.txt``-style file (by timestamp for a TUM folder, else one
-    pose per frame)."""
+    ``trajectory`` gives or replaces its poses, whatever the file is called: a Redwood ``.log``
+    (one pose per frame, in order) or a TUM ``groundtruth.txt``-style file (by timestamp for a
+    TUM folder, else one pose per frame, in order), told apart by content
+    (:func:`trajectory_format`). Its pose source is ``given (PATH)``, the path as given."""
     folder = Path(path)
     if not folder.is_dir():
         raise InputError(folder, "no such sequence folder")
-    is_log = trajectory is not None and Path(trajectory).suffix == ".log"
+    kind = None if trajectory is None else trajectory_format(Path(trajectory))
     if (folder / "sequence.json").is_file():
         files = read_sequence_folder(folder)
     elif (folder / "rgb.txt").is_file():
         files = read_tum_sequence_files(folder, intrinsics)
-        if trajectory is not None and not is_log:
+        if kind == "tum":
             return _with_tum_poses(files, folder, Path(trajectory))
     else:
-        return read_redwood_sequence(folder, intrinsics, trajectory if is_log else _default_log(folder))
+        files = read_redwood_sequence(folder, intrinsics, None if kind else _default_log(folder))
     if trajectory is None:
         return files
-    poses = read_log_trajectory(trajectory) if is_log else read_tum_groundtruth(Path(trajectory))[1]
+    trajectory = Path(trajectory)
+    poses = read_log_trajectory(trajectory) if kind == "log" else read_tum_groundtruth(trajectory)[1]
     if len(poses) != len(files.frames):
         raise InputError(trajectory, f"has {len(poses)} poses for {len(files.frames)} frames")
-    return SequenceFiles(files.sequence_id, files.frames, poses, f"given ({Path(trajectory).name})")
+    return SequenceFiles(files.sequence_id, files.frames, poses, f"given ({trajectory})")
 
 
 def _with_tum_poses(
@@ -324,7 +361,7 @@ def _with_tum_poses(
         if abs(times[nearest] - pair.rgb_time_s) > max_difference_s:
             raise InputError(trajectory, f"no pose within {max_difference_s} s of frame {frame.color.name}")
         chosen.append(poses[nearest])
-    return SequenceFiles(files.sequence_id, files.frames, np.array(chosen), f"given ({trajectory.name})")
+    return SequenceFiles(files.sequence_id, files.frames, np.array(chosen), f"given ({trajectory})")
 
 
 def _default_log(folder: Path) -> Path | None:

@@ -87,6 +87,8 @@ class JobConfig:
             the visible surface pixels, as the RSS 2017 paper); see PlacementParams.
         colour_match: colour matching strength, 0 (off) to 1.
         hole_policy: a scene3d.compose.HolePolicy value.
+        scene_occlusion: the scene hides objects behind its surfaces (False: objects are drawn
+            over it and hide only one another; an ablation).
         min_visib_fract: objects less visible than this are re-drawn.
         max_overlap: the RSS 2017 occlusion cap between two silhouettes (None = no cap).
         shadow_strength: darkness of contact shadows, 0 (off) to 1.
@@ -111,6 +113,7 @@ class JobConfig:
     positions: str = PlacementParams.positions
     colour_match: float = CompositeParams.colour_match
     hole_policy: str = OcclusionParams.hole_policy.value
+    scene_occlusion: bool = OcclusionParams.scene
     min_visib_fract: float = CompositeParams.min_visib_fract
     max_overlap: float | None = CompositeParams.max_overlap
     shadow_strength: float = ShadowParams.strength
@@ -136,6 +139,8 @@ class JobConfig:
             fail("assets", "no object given")
         if self.images < 1 or self.objects_per_image < 1:
             fail("images" if self.images < 1 else "objects_per_image", "must be at least 1")
+        if self.images > MAX_IMAGES:
+            fail("images", f"must be 1-{MAX_IMAGES}, got {self.images}")
         if self.objects_per_image > MAX_OBJECTS_PER_IMAGE:
             limit = MAX_OBJECTS_PER_IMAGE
             fail("objects_per_image", f"must be at most {limit}, got {self.objects_per_image}")
@@ -165,7 +170,7 @@ class JobConfig:
         """The pipeline parameters this config stands for."""
         return CompositeParams(
             placement=PlacementParams(upright_probability=self.upright, positions=self.positions),
-            occlusion=OcclusionParams(hole_policy=HolePolicy(self.hole_policy)),
+            occlusion=OcclusionParams(hole_policy=HolePolicy(self.hole_policy), scene=self.scene_occlusion),
             colour_match=self.colour_match,
             shadows=ShadowParams(strength=self.shadow_strength),
             sensor=SensorParams() if self.sensor_effects else None,
@@ -254,6 +259,10 @@ class _UnusableScene:
 MAX_OBJECTS_PER_IMAGE = 1000
 """Most objects one composite may ask for (far more than an image holds: placement stops when
 no spot is left, see CompositeParams.rejection_budget)."""
+MAX_IMAGES = 10**7
+"""Most composites one job makes (its records and summary are held in memory)."""
+MAX_WORKERS = 256
+"""Most worker processes one job starts."""
 
 SCENES_KEPT = 4
 """Analysed scenes a worker keeps: memory stays flat over any number of scenes."""
