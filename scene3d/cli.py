@@ -831,6 +831,7 @@ _TRAIN_OPTIONS = {
     "batch": "--batch",
     "lr": "--lr",
     "width": "--width",
+    "seed": "--seed",
     "augment.input_size": "--input-size",
 }
 """TrainParams fields by the train option that sets them."""
@@ -851,7 +852,7 @@ def _train(args: argparse.Namespace) -> int:
     )
     problem = params.problem()  # the bounds YAML settings get too, before anything is allocated
     if problem is not None:
-        raise InputError(_TRAIN_OPTIONS[problem[0]], problem[1])
+        raise InputError(_TRAIN_OPTIONS.get(problem[0], problem[0]), problem[1])
     folders = [Path(f) for f in _split(args.train)]
     check_apart(
         args.out, [*folders, *([Path(args.init_weights)] if args.init_weights else [])], allow_inside=True

@@ -59,6 +59,17 @@ def test_an_existing_numbered_folder_is_never_reused_even_empty(tmp_path: Path, 
     assert (tmp_path / "out" / "place-002" / "coco.json").is_file()
 
 
+def test_a_default_output_folder_that_is_a_link_is_refused(tmp_path: Path, monkeypatch, capsys) -> None:
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "elsewhere").mkdir()
+    (tmp_path / "out").symlink_to(tmp_path / "elsewhere")
+    code, _, err = run_cli(
+        capsys, "--data-dir", str(tmp_path / "data"), *PLACE, "--per-image", "1", "--no-compare"
+    )
+    assert code == 2 and err.count("\n") == 1 and "is a symbolic link" in err
+    assert not any((tmp_path / "elsewhere").iterdir())
+
+
 def test_numbered_names_are_reserved_so_two_commands_never_share_one(tmp_path: Path) -> None:
     (tmp_path / "generate-004").write_text("a file takes a number too")
     with numbered_output(tmp_path, "generate") as first, numbered_output(tmp_path, "generate") as second:

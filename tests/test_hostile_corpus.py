@@ -878,3 +878,172 @@ def test_an_output_holding_the_cache_folder_is_refused(
     code, _, err = run_cli(capsys, *place, "--out", str(out))
     assert code == 2
     one_line_error(err, "holds the input")
+
+
+# --- Eighth hostile pass: BOP imports, checkpoints, experiment and augmentation bounds ---
+
+
+def _bop_with_image_key(root: Path, key: str) -> Path:
+    """test_bop_test_set's BOP root with image 0's entries copied under ``key`` in all three files."""
+    from test_bop_test_set import make_bop
+
+    scene = make_bop(root) / "test" / "000001"
+    for name in ("scene_gt.json", "scene_gt_info.json", "scene_camera.json"):
+        value = json.loads((scene / name).read_text())
+        value[key] = value[next(iter(value))]
+        (scene / name).write_text(json.dumps(value))
+    return root
+
+
+@pytest.mark.parametrize(
+    ("key", "fragment"),
+    [("²", "is not an image id"), ("0000", "name the same image")],
+    ids=["superscript", "0000"],
+)
+def test_a_bop_image_key_that_is_no_id_or_names_an_image_twice_is_one_line(
+    capsys, tmp_path: Path, key: str, fragment: str
+) -> None:
+    """'²' passed str.isdigit and int() raised (a traceback); '0000' beside '0' gave two COCO
+    images with one id, which train and evaluate then refused."""
+    from test_bop_test_set import OBJECTS
+
+    first = next(iter(OBJECTS))
+    key = key if key == "²" else f"{first:04d}"
+    root = _bop_with_image_key(tmp_path / "bop", key)
+    out = tmp_path / "coco"
+    code, _, err = run_cli(capsys, "import", "bop-test", str(root), "--out", str(out))
+    assert code == 2
+    one_line_error(err, "scene_gt_info.json", fragment)
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("case", ["ids-superscript", "diameter-inf", "names-id-twice"])
+def test_objects_import_bop_refuses_what_it_took_or_tracebacked_on(capsys, tmp_path: Path, case: str) -> None:
+    """`--ids ²` was a traceback; a models_info diameter of Infinity passed the diameter check
+    (every difference is below 2% of infinity); a names file naming id 1 as `1` and
+    `obj_000001` silently took the last."""
+    from test_bop_models import _bop_folder
+
+    models = _bop_folder(tmp_path / "bop", ids=(1,))
+    data = tmp_path / "data"
+    args = [str(models)]
+    if case == "ids-superscript":
+        args += ["--ids", "²"]
+    elif case == "diameter-inf":
+        (models / "models_info.json").write_text('{"1": {"diameter": Infinity}}')
+    else:
+        names = tmp_path / "names.yaml"
+        names.write_text("1: ape\nobj_000001: can\n")
+        args += ["--names", str(names)]
+    code, _, err = run_cli(capsys, "--data-dir", str(data), "objects", "import", "bop", *args)
+    assert code == 2
+    one_line_error(
+        err, {"ids-superscript": "--ids", "diameter-inf": "models_info.json"}.get(case, "names.yaml")
+    )
+    assert not (data / "objects").exists() or not any((data / "objects").iterdir())
+
+
+@pytest.fixture(scope="module")
+def tiny_checkpoint(tmp_path_factory) -> Path:
+    """A model.pt of a one-iteration CenterNet, written as save_model writes it."""
+    import torch
+
+    from scene3d.detection.backends import backend
+    from scene3d.detection.params import TrainParams
+    from scene3d.detection.train import save_model
+
+    params = TrainParams(iterations=1, batch=1, width=4)
+    model = backend(params.model, params.width, None).build(2)
+    path = tmp_path_factory.mktemp("ckpt") / "model.pt"
+    save_model(model, ("a", "b"), params, path)
+    assert torch.load(path, weights_only=True)["categories"]
+    return path
+
+
+@pytest.mark.parametrize(
+    "case",
+    ["tensor", "int-categories", "newline-category", "same-category", "resolution-1e9", "no-such-model"],
+)
+def test_a_checkpoint_with_wrong_contents_is_one_line_naming_it(
+    capsys, tmp_path: Path, tiny_checkpoint: Path, case: str
+) -> None:
+    """Each was a traceback (IndexError, a join of ints, OpenCV's resize) or was believed
+    (a category with a line break, two categories of one name), or blamed `--model`."""
+    import torch
+
+    from scene3d.detection.train import load_model
+
+    saved = torch.load(tiny_checkpoint, weights_only=True)
+    if case == "tensor":
+        saved = torch.zeros(3)
+    elif case == "int-categories":
+        saved["categories"] = [0, 1]
+    elif case == "newline-category":
+        saved["categories"] = ["a\nb", "b"]
+    elif case == "same-category":
+        saved["categories"] = ["a", "a"]
+    elif case == "resolution-1e9":
+        saved["params"]["augment"] = {**saved["params"]["augment"], "resolution": 1e9}
+    else:
+        saved["params"]["model"] = "resnet9000"
+    path = tmp_path / "model.pt"
+    torch.save(saved, path)
+    with pytest.raises(InputError) as error:
+        load_model(path)
+    assert error.value.where == str(path)
+    assert "\n" not in error.value.reason.replace("'a\\nb'", "")
+
+
+@pytest.mark.parametrize(
+    ("training", "extra", "key"),
+    [
+        ("augment: {resolution: 0}", "", "training.augment.resolution"),
+        ("augment: {resolution: -1}", "", "training.augment.resolution"),
+        ("augment: {resolution: 1.0e+9}", "", "training.augment.resolution"),
+        ("augment: {blur_sigma: -1}", "", "training.augment.blur_sigma"),
+        ("augment: {hue: 1000}", "", "training.augment.hue"),
+        ("augment: {scale: [-1, 0]}", "", "training.augment.scale"),
+        ("seed: 0", "seeds_of: {A: [1180591620717411303424]}", "seeds_of.A"),
+        ("seed: 0", "difference: [A, B]\nbootstrap_resamples: 1000000000000", "bootstrap_resamples"),
+        ("seed: 0", "difference: [A, B]\nagainst: [A]", "against"),
+    ],
+    ids=[
+        "res0",
+        "res-neg",
+        "res-1e9",
+        "blur-neg",
+        "hue-1000",
+        "scale-neg",
+        "seed-2^70",
+        "resamples-1e12",
+        "against-A",
+    ],
+)
+def test_an_experiment_out_of_bounds_is_one_line_before_training(
+    capsys, tmp_path: Path, training: str, extra: str, key: str
+) -> None:
+    """Resolution 0 or below and a negative scale were tracebacks after training began (a
+    division by zero, numpy's uniform), 1e9 one in OpenCV, a seed of 2^70 one in torch,
+    10^12 bootstrap resamples ran for ever and `against: [A]` compared A with itself."""
+    data = tmp_path / "set"
+    data.mkdir()
+    config = tmp_path / "x.yaml"
+    config.write_text(
+        f"train_sets: {{A: {data}, B: {data}}}\ntests: {{real: {data}}}\n"
+        f"training: {{iterations: 1, batch: 1, {training}}}\n{extra}\n"
+    )
+    out = tmp_path / "out"
+    code, _, err = run_cli(capsys, "experiment", "--config", str(config), "--out", str(out))
+    assert code == 2
+    one_line_error(err, "x.yaml", key)
+    assert not out.exists()
+
+
+def test_a_training_seed_beyond_64_bits_is_one_line(capsys, tmp_path: Path) -> None:
+    """torch.manual_seed raised an OverflowError-like ValueError (a traceback)."""
+    code, _, err = run_cli(
+        capsys, "train", "--train", str(tmp_path), "--out", str(tmp_path / "run"), "--seed", str(2**70)
+    )
+    assert code == 2
+    one_line_error(err, "--seed")
+    assert not (tmp_path / "run").exists()

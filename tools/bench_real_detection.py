@@ -50,11 +50,14 @@ from scene3d.cli import main as scene3d
 from scene3d.detection.experiment import Experiment, run_experiment
 from scene3d.detection.params import AugmentParams, TrainParams
 from scene3d.errors import InputError
+from scene3d.io.bop import read_bop_test
 from scene3d.io.files import write_bytes_atomic
 from scene3d.jobs.generate import JobConfig, generate
 from scene3d.synth.demo_rooms import DINING_ID, KITCHEN_ID, OFFICE_ID, SHELF_ID
 
 BUILT_IN_ROOMS = (KITCHEN_ID, DINING_ID, OFFICE_ID, SHELF_ID)
+REALDATA = Path(__file__).resolve().parents[2] / "shared" / "realdata"
+"""The shared real data beside the repository."""
 
 # name -> how its training sets differ from the default 3D job
 METHODS = {
@@ -172,7 +175,9 @@ def main() -> None:
     parser.add_argument(
         "--real-test", type=Path, required=True, help="a BOP dataset folder (test/ and models/)"
     )
-    parser.add_argument("--realdata", type=Path, default=Path("../shared/realdata"), help="real backgrounds")
+    parser.add_argument(
+        "--realdata", type=Path, default=REALDATA, help="real backgrounds (default: %(default)s)"
+    )
     parser.add_argument("--out", type=Path, default=Path("out/bench_real"))
     size = parser.add_mutually_exclusive_group()
     size.add_argument("--quick", action="store_true", help="the whole chain on a few test images (CI)")
@@ -188,7 +193,10 @@ def main() -> None:
     plan = dataclasses.replace(plan, **{k: v for k, v in overrides.items() if v})
     out, clock = args.out, Clock()
     data = out / "data"
+    if not (args.realdata / "scenes").is_dir():
+        raise InputError(args.realdata, "has no scenes/ folder of real RGB-D frames (give --realdata)")
     try:
+        read_bop_test(args.real_test)  # every check of the reader, before anything is written
         ids = bop_object_ids(args.real_test)
     except (InputError, OSError, ValueError, KeyError) as error:
         sys.exit(f"{args.real_test}: not a BOP dataset folder laid out as lmo_dev ({error})")

@@ -43,14 +43,16 @@ from scene3d.detection.evaluate import (
     predict,
     split_images,
 )
-from scene3d.detection.params import TrainParams
+from scene3d.detection.params import MAX_SEED, TrainParams
 from scene3d.detection.train import fingerprint, load_model, reusable, train_and_save
-from scene3d.errors import InputError
+from scene3d.errors import InputError, excerpt
 from scene3d.io.files import json_bytes, read_settings, write_bytes_atomic
 from scene3d.settings import from_mapping
 
 SEED_FIELD = "{seed}"
 """Replaced by the seed in a training or synthetic test folder name."""
+MAX_RESAMPLES = 100_000
+"""Most ``bootstrap_resamples`` (10^12 had the command run for ever)."""
 
 
 @dataclass(frozen=True)
@@ -97,11 +99,15 @@ class Experiment:
         if not self.train_sets or not self.tests:
             raise InputError(where, "train_sets and tests each need at least one entry")
         for key, seeds in (("seeds", self.seeds), *((f"seeds_of.{n}", s) for n, s in self.seeds_of.items())):
-            if not seeds or len(set(seeds)) != len(seeds) or min(seeds) < 0:
-                raise InputError(where, f"{key}: expected distinct non-negative integers, got {list(seeds)}")
+            if not seeds or len(set(seeds)) != len(seeds) or min(seeds) < 0 or max(seeds) > MAX_SEED:
+                raise InputError(
+                    where, f"{key}: expected distinct integers 0-{MAX_SEED}, got {excerpt(list(seeds))}"
+                )
         self.training.validate(where, "training.")
-        if self.bootstrap_resamples < 1:
-            raise InputError(where, "bootstrap_resamples must be positive")
+        if not 1 <= self.bootstrap_resamples <= MAX_RESAMPLES:
+            raise InputError(
+                where, f"bootstrap_resamples must be 1-{MAX_RESAMPLES}, got {self.bootstrap_resamples}"
+            )
         if any(not 0 < p <= 100 for p in self.real_percents):
             raise InputError(
                 where, f"real_percents: each must be in (0, 100], got {list(self.real_percents)}"
@@ -118,6 +124,10 @@ class Experiment:
                 raise InputError(where, f"{key}: {', '.join(unknown)} is not among train_sets")
         if self.against and self.difference is None:
             raise InputError(where, "against: needs a difference: [A, B] whose A it compares with")
+        if self.difference is not None and self.difference[0] == self.difference[1]:
+            raise InputError(where, f"difference: compares {self.difference[0]} with itself")
+        if self.difference is not None and self.difference[0] in self.against:
+            raise InputError(where, f"against: {self.difference[0]} is the difference's A (itself)")
 
 
 def read_experiment(path: Path) -> Experiment:

@@ -32,6 +32,14 @@ ITERATIONS_RANGE = (1, 10**7)
 """Fewest and most training ``iterations``."""
 MAX_LR = 10.0
 """Largest learning rate accepted (the default is 2e-3)."""
+RESOLUTION_RANGE = (0.05, 4.0)
+"""Smallest and largest ``augment.resolution`` (the detector's scale of the images' own)."""
+MAX_BLUR_SIGMA = 50.0
+"""Largest ``augment.blur_sigma``, output pixels."""
+MAX_HUE = 180.0
+"""Largest ``augment.hue``, degrees either way."""
+MAX_SEED = 2**63 - 1
+"""Largest training ``seed`` (torch's generator takes a 64-bit seed)."""
 BATCH_MEMORY_SHARE = 16
 """A batch's float32 input tensor may take at most 1/BATCH_MEMORY_SHARE of the machine's memory
 (the network's activations take many times more)."""
@@ -88,6 +96,16 @@ class AugmentParams:
         if any(_outside(side, INPUT_SIDE_RANGE) for side in self.input_size):
             width, height = self.input_size
             return "input_size", f"each side must be {low}-{high} pixels, got {width}x{height}"
+        low, high = self.scale
+        if not (math.isfinite(low) and math.isfinite(high) and 0 < low <= high <= 100):
+            return "scale", f"must be [low, high] with 0 < low <= high <= 100, got {list(self.scale)}"
+        low, high = RESOLUTION_RANGE
+        if not low <= self.resolution <= high:  # nan is outside too
+            return "resolution", f"must be {low:g}-{high:g}, got {self.resolution}"
+        bounded = (("blur_sigma", self.blur_sigma, MAX_BLUR_SIGMA), ("hue", self.hue, MAX_HUE))
+        for name, value, most in bounded:
+            if not 0 <= value <= most:
+                return name, f"must be 0-{most:g}, got {value}"
         return None
 
 
@@ -125,6 +143,8 @@ class TrainParams:
         ):
             if _outside(value, bounds):
                 return name, f"must be {bounds[0]}-{bounds[1]}, got {value}"
+        if not 0 <= self.seed <= MAX_SEED:
+            return "seed", f"must be 0-{MAX_SEED}, got {self.seed}"
         if not (math.isfinite(self.lr) and 0 < self.lr <= MAX_LR):
             return "lr", f"must be a number above 0 and at most {MAX_LR:g}, got {self.lr}"
         augment = self.augment.problem()

@@ -35,8 +35,9 @@ from scene3d.detection.data import (
     training_batch,
 )
 from scene3d.detection.params import TrainParams
-from scene3d.errors import InputError
+from scene3d.errors import InputError, excerpt
 from scene3d.io.files import json_bytes, write_bytes_atomic
+from scene3d.io.names import check_category
 from scene3d.settings import from_mapping
 
 
@@ -113,11 +114,35 @@ def load_model(path: Path) -> TrainedModel:
         with warnings.catch_warnings():  # torch warns about what it cannot read, then raises
             warnings.simplefilter("ignore")
             saved = torch.load(Path(path), map_location="cpu", weights_only=True)
+        if not isinstance(saved, dict) or not isinstance(saved.get("params"), dict):
+            raise KeyError("params")
         params = from_mapping(TrainParams, {**saved["params"], "init_weights": None}, str(path))
-        detector = backend(params.model, params.width, params.init_weights)
-        model = detector.build(len(saved["categories"]))
+        problem = params.augment.problem()  # not the batch's memory: that is training's concern
+        if problem is not None:
+            raise InputError(path, f"params.augment.{problem[0]}: {problem[1]}")
+        categories = saved["categories"]
+        distinct = isinstance(categories, list | tuple) and len(set(categories)) == len(categories)
+        if not categories or not distinct:
+            raise InputError(path, f"categories {excerpt(categories)} are not a list of distinct names")
+        for category in categories:
+            check_category(path, category)
+        try:
+            detector = backend(params.model, params.width, params.init_weights)
+        except InputError as error:
+            raise InputError(path, f"params: {error.reason}") from None
+        model = detector.build(len(categories))
         model.load_state_dict(saved["state"])
-    except (OSError, RuntimeError, KeyError, TypeError, EOFError, pickle.UnpicklingError) as error:
+    except (
+        OSError,
+        RuntimeError,
+        KeyError,
+        TypeError,
+        IndexError,
+        ValueError,
+        AttributeError,
+        EOFError,
+        pickle.UnpicklingError,
+    ) as error:
         raise InputError(path, f"is not a scene3d detector checkpoint ({type(error).__name__})") from None
     return TrainedModel(model.eval(), detector, tuple(saved["categories"]), params.augment.resolution)
 

@@ -41,6 +41,7 @@ to score").
 
 from __future__ import annotations
 
+import itertools
 import math
 import warnings
 from pathlib import Path
@@ -128,7 +129,7 @@ def _numbers(value: object, count: int) -> list[float] | None:
 
 
 def _image_id(path: Path, key: object) -> int:
-    if not (isinstance(key, str) and key.isdigit() and int(key) < IMAGE_ID_STRIDE):
+    if not (isinstance(key, str) and key.isascii() and key.isdigit() and int(key) < IMAGE_ID_STRIDE):
         raise InputError(path, f"key {key_text(key)} is not an image id (a number below {IMAGE_ID_STRIDE})")
     return int(key)
 
@@ -225,6 +226,9 @@ def _read_scene(
     info_path, gt_path, camera_path = scene / GT_INFO, scene / "scene_gt.json", scene / "scene_camera.json"
     infos, gts, cameras = (read_json_object(p) for p in (info_path, gt_path, camera_path))
     entries = sorted((_image_id(info_path, key), key) for key in infos)
+    for (first, earlier), (second, key) in itertools.pairwise(entries):
+        if first == second:
+            raise InputError(info_path, f"keys {earlier!r} and {key!r} name the same image {first}")
     images, annotations = [], []
     for im_id, key in entries:
         if wanted is not None and im_id not in wanted:
@@ -272,7 +276,7 @@ def read_bop_test(folder: Path, targets: bool = True) -> dict:
     annotations: list[dict] = []
     seen: dict[int, Path] = {}
     for scene in scenes:
-        if not scene.name.isdigit():
+        if not (scene.name.isascii() and scene.name.isdigit()):
             raise InputError(scene, "is not a BOP scene folder name (a number, e.g. 000002)")
         number = int(scene.name)
         if number in seen:

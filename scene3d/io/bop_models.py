@@ -71,7 +71,11 @@ def read_models_info(models_dir: Path, ids: list[int]) -> dict[int, float]:
         if not isinstance(entry, dict):
             raise InputError(path, f"has no entry for object id {obj_id} (key {str(obj_id)!r})")
         diameter = entry.get("diameter")
-        if isinstance(diameter, bool) or not isinstance(diameter, int | float) or not diameter > 0:
+        if (
+            isinstance(diameter, bool)
+            or not isinstance(diameter, int | float)
+            or not 0 < diameter < float("inf")
+        ):
             raise InputError(
                 path, f"object {obj_id}: 'diameter' must be a positive number, got {excerpt(diameter)}"
             )
@@ -82,7 +86,7 @@ def read_models_info(models_dir: Path, ids: list[int]) -> dict[int, float]:
 def parse_ids(text: str) -> list[int]:
     """``--ids 1,5,8`` as ids; InputError unless every item is a positive integer, once."""
     items = [item.strip() for item in text.split(",")]
-    if not all(item.isdigit() and int(item) > 0 for item in items):
+    if not all(item.isascii() and item.isdigit() and int(item) > 0 for item in items):
         raise InputError("--ids", f"must be positive integers separated by commas, got {excerpt(text)}")
     ids = [int(item) for item in items]
     if len(set(ids)) != len(ids):
@@ -104,8 +108,10 @@ def bop_names(names: str | None, ids: list[int]) -> dict[int, str]:
         by_id = {}
         for key, value in mapping.items():
             text = str(key).removeprefix("obj_")
-            if not text.isdigit():
+            if not (text.isascii() and text.isdigit()):
                 raise InputError(names, f"key {excerpt(key)} is not an object id")
+            if int(text) in by_id:
+                raise InputError(names, f"names object id {int(text)} twice (key {excerpt(key)})")
             by_id[int(text)] = value
         missing = [obj_id for obj_id in ids if obj_id not in by_id]
         if missing:

@@ -155,6 +155,10 @@ def numbered_output(parent: Path, stem: str) -> Iterator[Path]:
     output itself is still written by staged_dir, complete or not at all; the reservation
     is removed at the end of the block."""
     parent = Path(parent)
+    if parent.is_symlink():  # as an --out that is a link: the writes would land elsewhere
+        raise InputError(
+            parent, "is a symbolic link; the default output folder must be a real folder (or give --out)"
+        )
     created = not os.path.lexists(parent)
     make_folder(parent)
     try:
