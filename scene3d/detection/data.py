@@ -172,9 +172,7 @@ def check_coco(dataset: dict, where: Path) -> dict:
         if (
             not isinstance(box, list)
             or len(box) != 4
-            or not all(
-                isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in box
-            )
+            or not all(_is_number(v) and math.isfinite(v) for v in box)
         ):
             raise InputError(
                 where, f"{named}: bbox must be 4 finite numbers [x, y, w, h], got {excerpt(box)}"

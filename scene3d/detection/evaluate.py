@@ -54,10 +54,11 @@ def detect(model: TrainedModel, rgb: np.ndarray) -> list[tuple[np.ndarray, np.nd
     return found
 
 
-def predict(model: TrainedModel, folder: Path) -> list[dict]:
+def predict(model: TrainedModel, folder: Path, coco: COCO | None = None) -> list[dict]:
     """COCO-format detections (image_id, category_id of the folder's coco.json, bbox, score) on
-    every image of the folder at its own size."""
-    coco = load_coco(folder)
+    every image of the folder at its own size; ``coco``: the folder's annotations when the
+    caller has read them already (load_coco), so a BOP split is not read again."""
+    coco = load_coco(folder) if coco is None else coco
     by_name = {c["name"]: c["id"] for c in coco.loadCats(coco.getCatIds())}
     detections = []
     files = image_files(coco, folder)  # every image there before any is read
@@ -231,7 +232,7 @@ def run_evaluation(model_path: Path, test_folder: Path, out: Path | None = None)
     model = load_model(model_path)
     coco = load_coco(test_folder)
     scored_category_ids(coco, model.categories, str(test_folder))  # refused before detecting
-    detections = predict(model, test_folder)
+    detections = predict(model, test_folder, coco)
     evaluation = evaluate(coco, detections, model.categories)
     if out is not None:
         write_bytes_atomic(out / "detections.json", json_bytes(detections))

@@ -249,7 +249,7 @@ def run_experiment(
             tests.append((f"{model.name} synthetic test", synthetic))
         for test_name, test_folder in tests:
             coco = test_cocos.get(test_name) or load_coco(test_folder)
-            evals = image_evals(coco, predict(trained, test_folder), trained.categories)
+            evals = image_evals(coco, predict(trained, test_folder, coco), trained.categories)
             write_bytes_atomic(
                 folder / f"evaluation_{_folder_name(test_name)}.json", json_bytes(_evals_json(evals))
             )

@@ -50,7 +50,7 @@ def train(data: DetectionSet, params: TrainParams, progress: bool = False) -> tu
     torch.set_flush_denormal(True)  # denormals slowed training down over time on this CPU
     detector = backend(params.model, params.width, params.init_weights)
     model = detector.build(len(data.categories))
-    trained = [p for p in model.parameters() if p.requires_grad]  # a pretrained stem stays as it is
+    trained = [p for p in model.parameters() if p.requires_grad]  # a frozen backbone stays as it is
     optimiser = torch.optim.AdamW(trained, lr=params.lr, weight_decay=params.weight_decay)
     schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimiser, params.iterations)
     losses = []
