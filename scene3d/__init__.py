@@ -11,8 +11,9 @@ names below are the facade, imported on first use (``import scene3d`` itself sta
 
     scene = scene3d.load_scene("demo_kitchen_0001")
     geometry = scene3d.analyse_scene(scene)
-    composite = scene3d.make_composite(scene, geometry, scene3d.load_objects(["mug"]), 4,
-                                       numpy.random.default_rng(0), scene3d.PyrenderRenderer())
+    compositor = scene3d.Compositor(scene3d.PyrenderRenderer(), scene3d.CompositeParams())
+    composite = compositor.make(compositor.prepare(scene, geometry), scene3d.load_objects(["mug"]), 4,
+                                numpy.random.default_rng(0))
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ _FACADE = {
     "load_objects": "scene3d.io.catalog",
     "analyse_scene": "scene3d.geometry",
     "prepare_scene": "scene3d.pipeline",
-    "make_composite": "scene3d.pipeline",
+    "Compositor": "scene3d.pipeline",
     "CompositeParams": "scene3d.pipeline",
     "PyrenderRenderer": "scene3d.render",
     "JobConfig": "scene3d.jobs.generate",

@@ -2,8 +2,8 @@
 
 Three steps, each matched to the background image rather than set by hand:
 colour (the light around each object), contact shadows (darkening of the support
-surface under and around each object), and sensor effects (the camera's blur and
-noise). All work on float images in [0, 1]; layers are in image coordinates.
+surface under and around each object), and the camera's blur and noise. All work on
+float images in [0, 1]; layers are in image coordinates.
 """
 
 from __future__ import annotations
@@ -193,7 +193,7 @@ def gray(rgb: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class SensorParams:
+class BlurNoiseParams:
     """Optional camera effects on the rendered objects, matched to the background.
 
     blur: blur each object so its edges are as soft as the background's.
@@ -205,17 +205,17 @@ class SensorParams:
 
 
 @dataclass(frozen=True)
-class SensorProfile:
+class BlurNoiseProfile:
     """What the background's camera does: blur (pixels) and noise (std in [0, 1] units)."""
 
     blur_sigma_px: float
     noise_sigma: float
 
 
-def sensor_profile(background_rgb: np.ndarray) -> SensorProfile:
+def blur_noise_profile(background_rgb: np.ndarray) -> BlurNoiseProfile:
     """The blur and noise measured on a background image (H, W, 3) uint8."""
     luminance = gray(background_rgb)
-    return SensorProfile(estimate_blur_sigma_px(luminance), estimate_noise_sigma(luminance))
+    return BlurNoiseProfile(estimate_blur_sigma_px(luminance), estimate_noise_sigma(luminance))
 
 
 def _blur_layer(
@@ -240,12 +240,12 @@ def _blur_layer(
     return blurred[pad:-pad, pad:-pad]
 
 
-def match_sensor(
+def match_blur_noise(
     layers: list[Layer],
     instances: np.ndarray,
-    profile: SensorProfile,
+    profile: BlurNoiseProfile,
     rng: np.random.Generator,
-    params: SensorParams = SensorParams(),
+    params: BlurNoiseParams = BlurNoiseParams(),
 ) -> list[Layer]:
     """Layers blurred and noised to match ``profile``.
 

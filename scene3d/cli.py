@@ -9,12 +9,15 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import copy
+import enum
 import json
 import math
 import os
 import signal
 import sys
 import threading
+import typing
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import NoReturn
@@ -22,9 +25,8 @@ from typing import NoReturn
 import numpy as np
 
 from scene3d import __version__
-from scene3d.baseline.compare import compare
+from scene3d.baseline.compare import ComparisonPlan, compare
 from scene3d.baseline.paste import PAPER_VARIANTS, Variant, parse_variant
-from scene3d.compose import BLENDERS, HolePolicy
 from scene3d.detection.params import MAX_LR, MODELS, AugmentParams, TrainParams
 from scene3d.errors import (
     STOP_SIGNALS,
@@ -68,18 +70,10 @@ from scene3d.jobs.generate import (
     writes_in_place,
 )
 from scene3d.jobs.sequence import SequenceConfig, run_sequence
-from scene3d.placement import POSITIONS
 from scene3d.render import PyrenderRenderer
 from scene3d.reports.planes import draw_planes, planes_summary
 from scene3d.scene import Scene
-from scene3d.writers.dataset import FORMATS
-
-
-def _positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
-    return value
+from scene3d.settings import check_ranges, describe, from_mapping, out_of_range, user_settings
 
 
 def _seed(text: str) -> int:
@@ -117,140 +111,87 @@ def _bounded_int(low: int, high: int) -> Callable[[str], int]:
     return parse
 
 
-def _positive_metres(text: str) -> float:
-    value = float(text)
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a positive number of metres, got {text}")
-    return value
+SETTING = "setting:"
+"""The prefix of the argparse destinations of generated settings options (then the job-file key)."""
 
 
-def _fraction(text: str) -> float:
-    value = float(text)
-    if not 0.0 <= value <= 1.0:
-        raise argparse.ArgumentTypeError(f"must be between 0 and 1, got {value}")
-    return value
+def _number(hint: type, low: float | None, high: float | None) -> Callable[[str], float | int]:
+    """An argparse type: a finite ``hint`` (int or float) within ``low``-``high`` (inclusive)."""
+
+    def parse(text: str) -> float | int:
+        try:
+            value = hint(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {describe(hint)}, got {excerpt(text)}") from None
+        if isinstance(value, float) and not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"expected a finite number, got {excerpt(text)}")
+        reason = out_of_range(value, low, high, None)
+        if reason is not None:
+            raise argparse.ArgumentTypeError(reason)
+        return value
+
+    return parse
+
+
+def _shown(value: object) -> str:
+    if isinstance(value, enum.Enum):
+        return str(value.value)
+    if isinstance(value, tuple):
+        return ",".join(map(str, value))
+    return str(value)
+
+
+def add_settings(parser: argparse.ArgumentParser, cls: type, video: bool = False) -> None:
+    """One option per setting with a help line of the settings record ``cls`` and the records
+    nested in it (scene3d.settings.user_settings), for a video those that apply to one; an
+    option not given keeps the job file's value or the default."""
+    for item in user_settings(cls):
+        if video and item.frames_only:
+            continue
+        hint = item.hint
+        options: dict = {"dest": SETTING + item.key, "default": None, "metavar": item.name.upper()}
+        shown = "" if hint is bool or item.default is None else f" (default {_shown(item.default)})"
+        text = f"on unless given: {item.help}" if item.default is True else item.help
+        if hint is bool:
+            options["action"] = "store_false" if item.default else "store_true"
+            del options["metavar"]
+        elif isinstance(hint, type) and issubclass(hint, enum.Enum):
+            options["choices"] = [member.value for member in hint]
+            del options["metavar"]
+        elif item.choices is not None:
+            options["choices"] = list(item.choices)
+            del options["metavar"]
+        elif typing.get_origin(hint) is tuple:
+            options["type"] = _split
+        elif hint in (int, float) or float in typing.get_args(hint):
+            options["type"] = _number(int if hint is int else float, item.low, item.high)
+        options["help"] = text + shown
+        parser.add_argument(item.option, **options)
+
+
+def _given_settings(args: argparse.Namespace, base: dict) -> dict:
+    """The settings mapping ``base`` (a job file's) with the generated options that were given
+    set in it, at their keys."""
+    values = copy.deepcopy(base)
+    for dest, value in vars(args).items():
+        if dest.startswith(SETTING) and value is not None:
+            *parents, name = dest.removeprefix(SETTING).split(".")
+            node = values
+            for parent in parents:  # a job file's nested values are mappings (read_config checks)
+                node = node.setdefault(parent, {})
+            node[name] = value
+    return values
 
 
 def _add_composite_options(parser: argparse.ArgumentParser) -> None:
-    """Options shared by ``place``, ``compare`` and ``generate``; unset ones keep the config's value."""
-    defaults = JobConfig(scenes=("-",))
-    parser.add_argument(
-        "--per-image",
-        type=_positive_int,
-        dest="objects_per_image",
-        help=f"objects per composite (default {defaults.objects_per_image})",
-    )
-    parser.add_argument(
-        "--formats",
-        help=f"comma-separated annotation formats among {', '.join(FORMATS)} (COCO is always written)",
-    )
-    parser.add_argument(
-        "--blend",
-        choices=sorted(BLENDERS),
-        help="blending: none (plain paste), feather (default), gaussian, poisson (seamless cloning as "
-        "the paper's BL), laplacian (pyramid)",
-    )
-    parser.add_argument(
-        "--upright",
-        type=_fraction,
-        help=f"probability that a mesh stands upright rather than lying in another stable pose "
-        f"(default {defaults.upright})",
-    )
-    parser.add_argument(
-        "--positions",
-        choices=POSITIONS,
-        help="where objects stand: area (default: anywhere on a surface, also where it is hidden behind "
-        "things standing on it) or pixels (on visible surface pixels, as the paper's SP)",
-    )
-    parser.add_argument(
-        "--colour-match",
-        type=_fraction,
-        help="tint objects towards the scene's light around them, 0 (off) to 1 "
-        f"(default {defaults.colour_match})",
-    )
-    parser.add_argument(
-        "--hole-policy",
-        choices=[p.value for p in HolePolicy],
-        help="how depth holes occlude objects (default fill: nearest reading)",
-    )
-    parser.add_argument(
-        "--min-visible",
-        type=_fraction,
-        dest="min_visib_fract",
-        help=f"re-draw objects less visible than this share (default {defaults.min_visib_fract})",
-    )
-    parser.add_argument(
-        "--max-overlap",
-        type=_fraction,
-        help="the RSS 2017 occlusion cap: at most this overlap between two objects' silhouettes, as a "
-        "share of the smaller (the paper uses 0.4; default: no cap)",
-    )
-    parser.add_argument(
-        "--shadow",
-        type=_fraction,
-        dest="shadow_strength",
-        help="darkness of the contact shadow under each object, 0 (off) to 1 "
-        f"(default {defaults.shadow_strength})",
-    )
-    parser.add_argument(
-        "--no-sensor-effects",
-        action="store_false",
-        dest="sensor_effects",
-        default=None,
-        help="do not match the background's blur and noise",
-    )
-    parser.add_argument(
-        "--no-scene-occlusion",
-        action="store_false",
-        dest="scene_occlusion",
-        default=None,
-        help="draw the objects over the scene wherever they stand (they still hide one another)",
-    )
-    parser.add_argument(
-        "--no-sensor-depth",
-        action="store_false",
-        dest="sensor_depth",
-        default=None,
-        help="write the objects' exact depth, not as the scene's depth sensor reads it",
-    )
-    parser.add_argument(
-        "--antialias",
-        action="store_true",
-        default=None,
-        help="anti-alias the objects' colour edges (4x multisampling: about three times the rendering "
-        "time on a software renderer; the feathered blend softens edges either way)",
-    )
-    parser.add_argument(
-        "--no-previews", action="store_false", dest="previews", default=None, help="write no preview pictures"
-    )
-    parser.add_argument(
-        "--method",
-        "--variant",
-        dest="method",
-        help="3d (default: the compositor) or a 2D baseline variant such as SP-BL-SS (see `compare`)",
-    )
-    parser.add_argument("--seed", type=_seed, help="random seed; image i uses the seed (SEED, i) (default 0)")
+    """The settings of a job (scene3d.jobs.generate.JobConfig: its own, the compositor's, the 2D
+    method's) for ``place``, ``compare`` and ``generate``, and ``--overwrite``."""
+    add_settings(parser, JobConfig)
     parser.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
-
-
-_COMPOSITE_KEYS = (
-    "formats",
-    "blend",
-    "upright",
-    "positions",
-    "colour_match",
-    "hole_policy",
-    "scene_occlusion",
-    "min_visib_fract",
-    "max_overlap",
-    "shadow_strength",
-    "sensor_effects",
-    "sensor_depth",
-    "antialias",
-    "previews",
-    "method",
-    "seed",
-)
+    _add_renamed(
+        parser,
+        {"--no-sensor-effects": "--no-blur-noise", "--variant": "--method (3d or a 2D variant)"},
+    )
 
 
 _DEFAULT_OUT_HELP = (
@@ -627,41 +568,16 @@ def _add_sequence(commands) -> None:
         help="poses replacing the sequence's own, Redwood/ICL .log or TUM lines (told by content)",
     )
     sequence.add_argument(
-        "--odometry",
-        action="store_true",
-        help="estimate the poses by RGB-D odometry even where the sequence has some",
-    )
-    sequence.add_argument(
         "--assets",
         default=",".join(defaults.assets),
         help="comma-separated object names (default %(default)s)",
     )
     sequence.add_argument(
-        "--per-image",
-        type=_positive_int,
-        default=defaults.per_image,
-        help="objects placed in the world (default %(default)s)",
-    )
-    sequence.add_argument("--seed", type=_seed, default=defaults.seed, help="random seed (default 0)")
-    sequence.add_argument(
-        "--keyframe-step", type=_positive_int, default=defaults.keyframe_step,
-        help="every this-many-th frame is analysed for surfaces (default %(default)s)",
-    )  # fmt: skip
-    sequence.add_argument(
-        "--camera", choices=sorted(TUM_INTRINSICS), default=defaults.camera,
-        help="intrinsics of sequences without their own (TUM's sensors; default the PrimeSense one)",
-    )  # fmt: skip
-    sequence.add_argument(
-        "--max-pose-disagreement", type=_positive_metres, default=defaults.max_pose_disagreement_m,
-        help="refuse poses under which consecutive frames' readings land this many metres apart (median)",
-    )  # fmt: skip
-    sequence.add_argument(
         "--workers", type=_bounded_int(1, MAX_WORKERS), default=1, help="worker processes (default 1)"
     )
-    sequence.add_argument(
-        "--no-previews", action="store_false", dest="previews", help="no track pictures or video"
-    )
     sequence.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
+    add_settings(sequence, SequenceConfig, video=True)
+    _add_renamed(sequence, {"--max-pose-disagreement": "--max-pose-disagreement-m"})
 
 
 def _split(text: str) -> list[str]:
@@ -670,11 +586,11 @@ def _split(text: str) -> list[str]:
 
 def _config_values(args: argparse.Namespace, base: dict) -> dict:
     """``base`` settings overridden by the command-line options that were given."""
-    values = dict(base)
-    for key in (*_COMPOSITE_KEYS, "scenes", "assets", "images", "objects_per_image"):
+    values = _given_settings(args, base)
+    for key in ("scenes", "assets", "images"):
         given = getattr(args, key, None)
         if given is not None:
-            values[key] = _split(given) if key in ("formats", "scenes", "assets") else given
+            values[key] = _split(given) if key in ("scenes", "assets") else given
     return values
 
 
@@ -704,10 +620,8 @@ def _comparison(config: JobConfig, variants: list[Variant], out: Path, data: Pat
     assets = catalog.load_objects(list(config.assets), data)
     renderer = PyrenderRenderer()
     try:
-        metrics = compare(
-            scene, geometry, assets, variants, config.images, config.objects_per_image, config.seed,
-            renderer, out, config.composite_params(),
-        )  # fmt: skip
+        plan = ComparisonPlan(config.images, config.per_image, config.seed, config.composite, config.paste)
+        metrics = compare(scene, geometry, assets, variants, plan, renderer, out)
     finally:
         renderer.close()
     for m in metrics:
@@ -741,18 +655,11 @@ def _place(args: argparse.Namespace) -> int:
 
 
 def _sequence(args: argparse.Namespace) -> int:
-    config = SequenceConfig(
-        sequence=str(args.scene),
-        trajectory=None if args.trajectory is None else str(args.trajectory),
-        assets=tuple(_split(args.assets)),
-        per_image=args.per_image,
-        seed=args.seed,
-        keyframe_step=args.keyframe_step,
-        odometry=args.odometry,
-        max_pose_disagreement_m=args.max_pose_disagreement,
-        camera=args.camera,
-        previews=args.previews,
-    )
+    given = {"sequence": str(args.scene), "assets": _split(args.assets)}
+    if args.trajectory is not None:
+        given["trajectory"] = str(args.trajectory)
+    config = from_mapping(SequenceConfig, _given_settings(args, given), "command line")
+    check_ranges(config, "command line")
     check_apart(args.out, [args.scene, *([args.trajectory] if args.trajectory else [])])
     summary = run_sequence(config, args.out, args.workers, args.data_dir, args.overwrite)
     residual = summary["base_residual_m"]["max"]

@@ -21,6 +21,7 @@ import numpy as np
 from scene3d.annotate import mask_region
 from scene3d.scene import NO_READING
 from scene3d.sensor import fill_depth_holes, reading_tolerance_m
+from scene3d.settings import setting
 
 
 class HolePolicy(enum.Enum):
@@ -39,13 +40,19 @@ class HolePolicy(enum.Enum):
 @dataclass(frozen=True)
 class OcclusionParams:
     """Visibility tolerance ``max(min_tolerance_m, noise_sigmas * sigma(z))`` and hole policy;
-    ``scene`` False draws objects over the scene wherever they are (they still hide one another):
-    the ablation of occlusion by the scene."""
+    ``scene_occlusion`` False draws objects over the scene wherever they are (they still hide one
+    another): the ablation of occlusion by the scene."""
 
-    min_tolerance_m: float = 0.01
-    noise_sigmas: float = 3.0
-    hole_policy: HolePolicy = HolePolicy.FILL
-    scene: bool = True
+    min_tolerance_m: float = setting(0.01, low=0.0, high=1.0)
+    noise_sigmas: float = setting(3.0, low=0.0, high=100.0)
+    hole_policy: HolePolicy = setting(
+        HolePolicy.FILL, help="how depth holes occlude objects: fill (the nearest reading), transparent "
+        "(never) or occluding (always)",
+    )  # fmt: skip
+    scene_occlusion: bool = setting(
+        True, help="the scene hides objects behind its surfaces (off: objects are drawn over it wherever "
+        "they stand and hide only one another)",
+    )  # fmt: skip
 
     def tolerance_m(self, scene_depth_m: np.ndarray) -> np.ndarray:
         """Per-pixel tolerance (H, W) in metres for a scene depth image (H, W)."""
@@ -81,7 +88,7 @@ class OcclusionReference:
 def occlusion_reference(scene_depth_m: np.ndarray, params: OcclusionParams) -> OcclusionReference:
     """The OcclusionReference of a scene depth image (H, W) under ``params``."""
     surface = occluding_depth(scene_depth_m, params)
-    if not params.scene:
+    if not params.scene_occlusion:
         surface = np.full_like(surface, np.inf)
     return OcclusionReference(surface, params.tolerance_m(np.where(np.isfinite(surface), surface, 0.0)))
 

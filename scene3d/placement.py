@@ -25,6 +25,7 @@ from scene3d.geometry import PlaneCoordinates, SupportSurface
 from scene3d.objects import ObjectAsset, RestingPose
 from scene3d.scene import Scene
 from scene3d.sensor import reading_tolerance_m
+from scene3d.settings import setting
 
 POSITIONS = ("area", "pixels")
 """How base centres may be drawn (see PlacementParams.positions)."""
@@ -48,8 +49,8 @@ class PlacementParams:
         sprite_yaw_jitter_deg: sprites face the camera, turned by up to this much either way.
         sprite_elevation_slack_deg: a multi-view sprite is drawn with the photograph taken from
             the elevation nearest the camera's over it, and not at all if none is this close.
-        upright_probability: a mesh stands upright with this probability, else lies in one
-            of its other stable poses, drawn by trimesh's probabilities (sprites stand).
+        upright: a mesh stands upright with this probability, else lies in one of its other
+            stable poses, drawn by trimesh's probabilities (sprites stand).
         positions: how base centres are drawn. "pixels": uniformly over the surfaces' visible
             image pixels, as the RSS 2017 paper's SP. "area": uniformly over the metric area
             where a centre is supported, within the convex hull of each plane's surfaces, so
@@ -64,16 +65,23 @@ class PlacementParams:
             diameter) would span fewer pixels than this.
     """
 
-    clearance_m: float = 0.02
-    margin_m: float = 0.005
-    attempts_per_object: int = 200
-    sprite_yaw_jitter_deg: float = 10.0
-    sprite_elevation_slack_deg: float = 15.0
-    upright_probability: float = 0.8
-    positions: str = "area"
-    hidden_support_gap_m: float = 0.02
-    max_depth_m: float = 3.5
-    min_projected_px: float = 16.0
+    clearance_m: float = setting(0.02, low=0.0, high=1.0)
+    margin_m: float = setting(0.005, low=0.0, high=1.0)
+    attempts_per_object: int = setting(200, low=1, high=100_000)
+    sprite_yaw_jitter_deg: float = setting(10.0, low=0.0, high=180.0)
+    sprite_elevation_slack_deg: float = setting(15.0, low=0.0, high=90.0)
+    upright: float = setting(
+        0.8, low=0.0, high=1.0,
+        help="probability that a mesh stands upright rather than lying in another stable pose",
+    )  # fmt: skip
+    positions: str = setting(
+        "area", choices=POSITIONS,
+        help="where objects stand: area (anywhere on a surface, also where it is hidden behind things "
+        "standing on it) or pixels (on visible surface pixels, as the paper's SP)", frames_only=True,
+    )  # fmt: skip
+    hidden_support_gap_m: float = setting(0.02, low=0.0, high=1.0)
+    max_depth_m: float = setting(3.5, low=0.1, high=100.0)
+    min_projected_px: float = setting(16.0, low=0.0, high=10_000.0)
 
 
 @dataclass(frozen=True, eq=False)
@@ -598,7 +606,7 @@ def place_asset(
     meets no other object's cylinder, and contains no scene point between ``clearance_m`` and
     the object's height (plus margin) above the surface.
     """
-    rest = choose_rest(asset, rng, params.upright_probability)
+    rest = choose_rest(asset, rng, params.upright)
     size_m = max(rest.height_m, 2.0 * rest.footprint_radius_m)
     cells = None
     if params.positions == "area":  # the smallest footprint and top any view may stand with

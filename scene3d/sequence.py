@@ -37,14 +37,14 @@ import shapely
 from shapely.geometry import Polygon
 
 from scene3d.appearance import (
-    SensorProfile,
+    BlurNoiseProfile,
     ShadowParams,
+    blur_noise_profile,
     colour_gains,
     footprint_outline,
-    sensor_profile,
     shadow_factors,
 )
-from scene3d.compose import Blender, FeatherBlender, occlusion_reference
+from scene3d.compose import occlusion_reference
 from scene3d.composite import Composite
 from scene3d.errors import InputError
 from scene3d.geometry import (
@@ -61,7 +61,7 @@ from scene3d.geometry import (
     support_surfaces,
 )
 from scene3d.objects import ObjectAsset
-from scene3d.pipeline import CompositeParams, ScenePreparation, compose_objects, visible_instance_map
+from scene3d.pipeline import CompositeParams, Compositor, PreparedScene, visible_instance_map
 from scene3d.placement import Placement, choose_rest, cylinders_meet, disc_points, upright_pose
 from scene3d.render import Lighting, Renderer, render_objects
 from scene3d.scene import Scene
@@ -341,28 +341,6 @@ class WorldObject:
     height_m: float
 
 
-@dataclass(frozen=True)
-class WorldPlacementParams:
-    """Tuning of placement in the world (distances in metres).
-
-    Attributes:
-        clearance_m: world points higher than this above a surface are obstacles.
-        margin_m: gap kept between footprints and around obstacles.
-        upright_probability: a mesh stands upright with this probability, else lies.
-        max_depth_m: an object must stand within this distance of the camera in some frame.
-        attempts_per_object: positions tried per object.
-        rejection_budget: objects given up (no free spot after the attempts) before placement
-            stops short of the count asked, as a full surface gives every further one up.
-    """
-
-    clearance_m: float = 0.02
-    margin_m: float = 0.005
-    upright_probability: float = 0.8
-    max_depth_m: float = 3.5
-    attempts_per_object: int = 300
-    rejection_budget: int = 20
-
-
 def _draw_in(outline: shapely.Geometry, rng: np.random.Generator) -> np.ndarray:
     low, high = np.array(outline.bounds[:2]), np.array(outline.bounds[2:])
     while True:
@@ -377,10 +355,13 @@ def place_in_world(
     assets: list[ObjectAsset],
     count: int,
     rng: np.random.Generator,
-    params: WorldPlacementParams = WorldPlacementParams(),
+    params: CompositeParams = CompositeParams(),
 ) -> list[WorldObject]:
     """Up to ``count`` objects drawn from ``assets`` stood on the world's target surfaces (see
-    the module docstring)."""
+    the module docstring), by the placement settings of ``params`` (upright probability,
+    clearance, margin, depth range, attempts per object) and its rejection budget: objects given
+    up (no free spot after the attempts) before placement stops short of the count asked."""
+    rules = params.placement
     targets = world.targets
     areas = np.array([s.outline.area for s in targets])
     for surface in targets:
@@ -392,9 +373,9 @@ def place_in_world(
         if given_up >= params.rejection_budget:
             break
         asset = assets[int(rng.integers(len(assets)))]
-        rest = choose_rest(asset, rng, params.upright_probability)
-        radius = rest.footprint_radius_m + params.margin_m
-        for _ in range(params.attempts_per_object):
+        rest = choose_rest(asset, rng, rules.upright)
+        radius = rest.footprint_radius_m + rules.margin_m
+        for _ in range(rules.attempts_per_object):
             index = int(rng.choice(len(targets), p=areas / areas.sum()))
             surface = targets[index]
             uv = _draw_in(surface.outline, rng)
@@ -402,11 +383,11 @@ def place_in_world(
             if not shapely.contains_xy(surface.outline, disc[:, 0], disc[:, 1]).all():
                 continue
             base = surface.from_plane_uv(uv)
-            if np.min(np.linalg.norm(cameras - base, axis=1)) > params.max_depth_m:
+            if np.min(np.linalg.norm(cameras - base, axis=1)) > rules.max_depth_m:
                 continue
             heights = surface.height_m(world.points_m)
             near = np.linalg.norm(surface.to_plane_uv(world.points_m) - uv, axis=1) < radius
-            if np.any(near & (heights > params.clearance_m) & (heights < rest.height_m + params.margin_m)):
+            if np.any(near & (heights > rules.clearance_m) & (heights < rest.height_m + rules.margin_m)):
                 continue
             if any(
                 cylinders_meet(
@@ -417,7 +398,7 @@ def place_in_world(
                     targets[other.surface_index].from_plane_uv(other.base_uv_m),
                     other.footprint_radius_m,
                     other.height_m,
-                    params.margin_m,
+                    rules.margin_m,
                 )
                 for other in placed
             ):
@@ -498,7 +479,7 @@ class SequenceLook:
     background's blur and noise, the depth sensor, and the keyframe each gain was measured on."""
 
     gains: tuple[np.ndarray | None, ...]
-    sensor: SensorProfile | None
+    blur_noise: BlurNoiseProfile | None
     depth_sensor: DepthSensor | None
     measured_on: tuple[int, ...] = field(default_factory=tuple)
 
@@ -542,7 +523,7 @@ def sequence_look(
         on_targets |= np.abs(surface.height_m(points)) < 0.02
     return SequenceLook(
         tuple(gains),
-        sensor_profile(first.rgb) if params.sensor is not None else None,
+        blur_noise_profile(first.rgb) if params.blur_noise else None,
         measure_depth_sensor(first.depth_m, on_targets & first.valid_depth) if params.sensor_depth else None,
         tuple(measured_on),
     )
@@ -554,33 +535,40 @@ def _lighting(world: SequenceWorld, world_from_camera: np.ndarray, params: Compo
     return Lighting(key_direction=tuple(down), key_intensity=params.lighting_intensity)
 
 
+@dataclass(frozen=True, eq=False)
+class PreparedSequence:
+    """A sequence ready for its frames' composites: its frames and poses, its world, the objects
+    standing in it and the appearance fixed for the whole sequence."""
+
+    sequence: Sequence
+    world: SequenceWorld
+    objects: list[WorldObject]
+    look: SequenceLook
+
+
 def frame_composite(
-    sequence: Sequence,
-    index: int,
-    world: SequenceWorld,
-    objects: list[WorldObject],
-    look: SequenceLook,
-    renderer: Renderer,
-    rng: np.random.Generator,
-    params: CompositeParams = CompositeParams(),
-    blender: Blender = FeatherBlender(),
+    prepared: PreparedSequence, index: int, compositor: Compositor, rng: np.random.Generator
 ) -> tuple[Composite, list[float | None]]:
-    """Frame ``index`` with the world's objects in it (see the module docstring), and each
-    object's base residual in it (base_residuals_m)."""
+    """Frame ``index`` with the world's objects in it (see the module docstring), composited by
+    ``compositor`` (its blend, colour match, shadow darkness, blur and noise, sensor depth), and
+    each object's base residual in it (base_residuals_m)."""
+    sequence, world, objects, look = prepared.sequence, prepared.world, prepared.objects, prepared.look
+    params = compositor.params
     scene = sequence.frames[index].load()
     pose = sequence.poses[index]
     camera_from_world = np.linalg.inv(pose)
     lighting = _lighting(world, pose, params)
     rendered = render_objects(
-        scene.intrinsics, frame_placements(objects, camera_from_world), renderer, lighting, params.antialias
+        scene.intrinsics,
+        frame_placements(objects, camera_from_world),
+        compositor.renderer,
+        lighting,
+        params.antialias,
     )
-    prepared = ScenePreparation(
-        None, occlusion_reference(scene.depth_m, params.occlusion), look.sensor, look.depth_sensor
-    )
-    light = world_shadow_light(scene, camera_from_world, objects, world.targets, params.shadows)
-    composed = compose_objects(
-        scene, rendered, shadowed(scene.rgb, light), prepared, params, blender, rng, list(look.gains)
-    )
+    occlusion = occlusion_reference(scene.depth_m, params.occlusion)
+    frame = PreparedScene(scene, None, None, occlusion, look.blur_noise, look.depth_sensor)
+    light = world_shadow_light(scene, camera_from_world, objects, world.targets, params.shadow_params)
+    composed = compositor.compose(frame, rendered, shadowed(scene.rgb, light), rng, list(look.gains))
     composite = Composite(
         sequence.sequence_id,
         scene.intrinsics,

@@ -5,21 +5,164 @@ hints among: ``bool``, ``int``, ``float``, ``str``, ``Path``, ``X | None``, ``tu
 fixed ``tuple[X, Y]``, ``dict[str, X]`` and nested settings dataclasses (from nested mappings).
 :func:`from_mapping` checks every key against the fields and every value against its hint, and
 names the file and the key in a one-line InputError.
+
+A field made with :func:`setting` also carries what a user sees of it: its help line and the
+range or choices of its values. :func:`check_ranges` holds a record (and the records nested in
+it) to those ranges, and :func:`user_settings` lists the fields a command line offers, so a
+setting is declared once, where its stage reads it (see scene3d.cli.settings).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import enum
 import math
 import types
 import typing
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any, TypeVar
 
 from scene3d.errors import InputError, excerpt, key_text
 
 T = TypeVar("T")
+
+_NOT_GIVEN: Any = dataclasses.MISSING
+
+
+def setting(
+    default: Any = _NOT_GIVEN,
+    *,
+    help: str = "",
+    low: float | None = None,
+    high: float | None = None,
+    choices: tuple[str, ...] | None = None,
+    factory: Any = _NOT_GIVEN,
+    option_prefix: str = "",
+    frames_only: bool = False,
+) -> Any:
+    """A settings field: its default (or ``factory``), the inclusive range ``low``-``high`` of a
+    number or the ``choices`` of a string, and ``help``: a setting with help is offered on the
+    command line (as ``--name`` with underscores as dashes, ``--no-name`` for a flag that is on
+    by default), one without is set in job files only. A nested record's ``option_prefix`` goes
+    before the options of its settings (``paste`` -> ``--paste-max-overlap``). ``frames_only``:
+    the setting means nothing in a video, whose objects stand in its world (``sequence`` leaves
+    it out)."""
+    metadata = {
+        "help": help, "low": low, "high": high, "choices": choices, "option_prefix": option_prefix,
+        "frames_only": frames_only,
+    }  # fmt: skip
+    if factory is not _NOT_GIVEN:
+        return dataclasses.field(default_factory=factory, metadata=metadata)
+    return dataclasses.field(default=default, metadata=metadata)
+
+
+@dataclasses.dataclass(frozen=True)
+class UserSetting:
+    """One field of a settings tree as a user meets it.
+
+    Attributes:
+        path: the field names from the root record to it (its job-file key, joined by dots).
+        option: its command-line option, ``--`` and the nested records' option prefixes and its
+            name, underscores as dashes (``--no-`` before a flag that is on by default).
+        hint: its type hint.
+        default: its default value.
+        help, low, high, choices, frames_only: from :func:`setting`.
+    """
+
+    path: tuple[str, ...]
+    option: str
+    hint: Any
+    default: Any
+    help: str
+    low: float | None
+    high: float | None
+    choices: tuple[str, ...] | None
+    frames_only: bool
+
+    @property
+    def key(self) -> str:
+        """The job-file key, e.g. ``composite.placement.upright``."""
+        return ".".join(self.path)
+
+    @property
+    def name(self) -> str:
+        """The setting's own name, the last part of its path (the command-line option's)."""
+        return self.path[-1]
+
+
+def _default(f: dataclasses.Field) -> Any:
+    return f.default_factory() if f.default_factory is not dataclasses.MISSING else f.default
+
+
+def user_settings(cls: type, path: tuple[str, ...] = (), prefix: str = "") -> Iterator[UserSetting]:
+    """Every field of the settings record ``cls`` and of the records nested in it that has a
+    help line, depth first in declaration order."""
+    hints = typing.get_type_hints(cls)
+    for f in dataclasses.fields(cls):
+        hint, m = hints[f.name], f.metadata
+        if dataclasses.is_dataclass(hint):
+            inner = f"{prefix}{m['option_prefix']}_" if m.get("option_prefix") else prefix
+            yield from user_settings(hint, (*path, f.name), inner)
+        elif m.get("help"):
+            default = _default(f)
+            negated = "no_" if hint is bool and default is True else ""
+            option = "--" + f"{negated}{prefix}{f.name}".replace("_", "-")
+            yield UserSetting(
+                (*path, f.name), option, hint, default, m["help"], m["low"], m["high"], m["choices"],
+                m["frames_only"],
+            )  # fmt: skip
+
+
+def out_of_range(value: object, low: float | None, high: float | None, choices: tuple | None) -> str | None:
+    """Why ``value`` breaks the range ``low``-``high`` (inclusive, either may be None) or the
+    ``choices``, or None if it keeps them (None values keep every range)."""
+    if value is None:
+        return None
+    if choices is not None and value not in choices:
+        return f"unknown value {excerpt(value)} (use {', '.join(map(str, choices))})"
+    if not isinstance(value, int | float) or isinstance(value, bool):
+        return None
+    if (low is None or value >= low) and (high is None or value <= high):
+        return None
+    if high is None:
+        return f"must be at least {low:g}, got {value:g}"
+    if low is None:
+        return f"must be at most {high:g}, got {value:g}"
+    return f"must be between {low:g} and {high:g}, got {value:g}"
+
+
+def plain(value: Any) -> Any:
+    """A settings record (or value) as the plain JSON values a job file holds: mappings, lists,
+    enum members as their values."""
+    if dataclasses.is_dataclass(value):
+        return {f.name: plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
+    if isinstance(value, enum.Enum):
+        return value.value
+    if isinstance(value, tuple | list):
+        return [plain(v) for v in value]
+    if isinstance(value, Path):
+        return str(value)
+    if isinstance(value, dict):
+        return {k: plain(v) for k, v in value.items()}
+    return value
+
+
+def check_ranges(record: object, where: str, prefix: str = "") -> None:
+    """InputError naming ``where`` and the key for the first field of the settings ``record`` (or
+    of a record nested in it) outside its declared range or choices (see :func:`setting`)."""
+    for f in dataclasses.fields(record):
+        value = getattr(record, f.name)
+        if dataclasses.is_dataclass(value):
+            check_ranges(value, where, f"{prefix}{f.name}.")
+            continue
+        values = value if isinstance(value, tuple) else (value,)
+        m = f.metadata
+        for item in values:
+            item = item.value if isinstance(item, enum.Enum) else item
+            reason = out_of_range(item, m.get("low"), m.get("high"), m.get("choices"))
+            if reason is not None:
+                raise InputError(where, f"{prefix}{f.name}: {reason}")
 
 
 def from_mapping(cls: type[T], values: object, where: str, prefix: str = "") -> T:
@@ -65,6 +208,8 @@ def describe(hint: Any) -> str:
         return f"a mapping of {describe(args[0])} to {describe(args[1])}"
     if dataclasses.is_dataclass(hint):
         return "a mapping of settings"
+    if isinstance(hint, type) and issubclass(hint, enum.Enum):
+        return "one of " + ", ".join(str(m.value) for m in hint)
     return {bool: "true or false", int: "an integer", float: "a number", str: "a string", Path: "a path"}.get(
         hint, str(hint)
     )
@@ -89,6 +234,11 @@ def coerce(hint: Any, value: object, where: str, key: str) -> Any:
         raise wrong()
     if dataclasses.is_dataclass(hint):
         return from_mapping(hint, value, where, key + ".")
+    if isinstance(hint, type) and issubclass(hint, enum.Enum):
+        for member in hint:
+            if value == member.value or value is member:
+                return member
+        raise wrong()
     if origin is tuple:
         if not isinstance(value, list | tuple):
             raise wrong()

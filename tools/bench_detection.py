@@ -175,7 +175,7 @@ def main() -> None:
             for folder, job_seed, images in sets:
                 # anti-aliased as when the README's result was measured (before 0.3.0 made
                 # single-sampled rendering the default for speed)
-                job = JobConfig(scenes=scenes, assets=plan.objects, images=images, objects_per_image=5,
+                job = JobConfig(scenes=scenes, assets=plan.objects, images=images, per_image=5,
                                 seed=job_seed, method=method, previews=False, antialias=True)  # fmt: skip
                 cached(out, f"{folder.parent.name}_{folder.name}", job.to_json(),
                        lambda j=job, f=folder:

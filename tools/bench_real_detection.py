@@ -52,22 +52,22 @@ from scene3d.detection.params import AugmentParams, TrainParams
 from scene3d.errors import InputError
 from scene3d.io.bop import read_bop_test
 from scene3d.io.files import write_bytes_atomic
-from scene3d.jobs.generate import JobConfig, generate
+from scene3d.jobs.generate import generate, make_config
 from scene3d.synth.demo_rooms import DINING_ID, KITCHEN_ID, OFFICE_ID, SHELF_ID
 
 BUILT_IN_ROOMS = (KITCHEN_ID, DINING_ID, OFFICE_ID, SHELF_ID)
 REALDATA = Path(__file__).resolve().parents[2] / "shared" / "realdata"
 """The shared real data beside the repository."""
 
-# name -> how its training sets differ from the default 3D job
+# name -> how its training sets differ from the default 3D job (job-file settings)
 METHODS = {
     "3D": {},
     "SP-BL-SF": {"method": "SP-BL-SF"},
     "RP-SI-RS": {"method": "RP-SI-RS"},
-    "3D, no scene occlusion": {"scene_occlusion": False},
-    "3D, no contact shadows": {"shadow_strength": 0.0},
-    "3D, no colour match": {"colour_match": 0.0},
-    "3D, no sensor blur/noise": {"sensor_effects": False},
+    "3D, no scene occlusion": {"composite": {"occlusion": {"scene_occlusion": False}}},
+    "3D, no contact shadows": {"composite": {"shadow": 0.0}},
+    "3D, no colour match": {"composite": {"colour_match": 0.0}},
+    "3D, no sensor blur/noise": {"composite": {"blur_noise": False}},
 }
 HEADLINE_METHODS = ("3D", "SP-BL-SF")
 
@@ -223,9 +223,10 @@ def main() -> None:
         seeds = plan.seeds if name in HEADLINE_METHODS else plan.ablation_seeds
         for seed in seeds:
             folder = out / "train" / f"{_slug(name)}_s{seed}"
-            job = JobConfig(
-                scenes=scenes, assets=tuple(objects), images=plan.train_images,
-                objects_per_image=plan.per_image, seed=seed, previews=False, **METHODS[name],
+            job = make_config(
+                {"scenes": list(scenes), "assets": objects, "images": plan.train_images,
+                 "per_image": plan.per_image, "seed": seed, "previews": False, **METHODS[name]},
+                f"method {name}",
             )  # fmt: skip
             cached(out, f"train_{folder.name}", job.to_json(),
                    lambda j=job, f=folder:

@@ -53,9 +53,7 @@ WORKERS = (1, 2)
 
 def run_job(method: str, workers: int, images: int) -> dict:
     """One generate job in this process (called in a fresh child process); its measurements."""
-    config = JobConfig(
-        scenes=SCENES, assets=ASSETS, images=images, objects_per_image=4, seed=0, method=method
-    )
+    config = JobConfig(scenes=SCENES, assets=ASSETS, images=images, per_image=4, seed=0, method=method)
     out = Path(tempfile.mkdtemp(prefix="bench_throughput_"))
     try:
         started = time.perf_counter()
@@ -101,7 +99,7 @@ class _Kitchen:
     def __init__(self) -> None:
         from scene3d.geometry import analyse_scene
         from scene3d.io import catalog
-        from scene3d.pipeline import CompositeParams, prepare_scene
+        from scene3d.pipeline import CompositeParams, Compositor
         from scene3d.render import PyrenderRenderer
         from scene3d.writers.dataset import DatasetSpec
 
@@ -109,19 +107,15 @@ class _Kitchen:
         self.geometry = analyse_scene(self.scene)
         self.assets = catalog.load_objects(list(ASSETS))
         self.params = CompositeParams()
-        self.prepared = prepare_scene(self.scene, self.geometry, self.params)
         self.renderer = PyrenderRenderer()
+        self.compositor = Compositor(self.renderer, self.params)
+        self.prepared = self.compositor.prepare(self.scene, self.geometry)
         self.spec = DatasetSpec.for_assets(self.assets, (self.scene.scene_id,))
         self.composite = self.make(0)
 
     def make(self, seed: int):
         """A composite with 4 objects drawn by ``seed``."""
-        from scene3d.pipeline import make_composite
-
-        return make_composite(
-            self.scene, self.geometry, self.assets, 4, np.random.default_rng(seed), self.renderer,
-            None, self.params, self.prepared,
-        )  # fmt: skip
+        return self.compositor.make(self.prepared, self.assets, 4, np.random.default_rng(seed))
 
 
 def run_ceilings(loops: int = 50) -> dict:

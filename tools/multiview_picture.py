@@ -21,7 +21,7 @@ import numpy as np
 from scene3d.geometry import analyse_scene
 from scene3d.io.catalog import load_scene
 from scene3d.io.objects import import_views
-from scene3d.pipeline import make_composite
+from scene3d.pipeline import Compositor
 from scene3d.render import PyrenderRenderer
 from scene3d.reports.preview import outlined_text
 from scene3d.scene import Scene
@@ -44,7 +44,8 @@ def elevation_deg(pose: np.ndarray, up: np.ndarray, height_m: float) -> float:
 def labelled_composite(scene: Scene, sprite, renderer: PyrenderRenderer) -> np.ndarray:
     """A composite of ``sprite`` on the scene, each object labelled with the view drawn (BGR)."""
     geometry = analyse_scene(scene)
-    composite = make_composite(scene, geometry, [sprite], 3, np.random.default_rng(3), renderer)
+    compositor = Compositor(renderer)
+    composite = compositor.make(compositor.prepare(scene, geometry), [sprite], 3, np.random.default_rng(3))
     canvas = cv2.cvtColor(composite.rgb, cv2.COLOR_RGB2BGR)
     up = -np.asarray(geometry.gravity.down)
     for annotation in composite.annotations:

@@ -46,7 +46,7 @@ from scene3d.composite import Composite
 from scene3d.geometry import SceneGeometry
 from scene3d.io.files import json_bytes, write_bytes_atomic
 from scene3d.objects import ObjectAsset
-from scene3d.pipeline import CompositeParams, make_composite, prepare_scene
+from scene3d.pipeline import CompositeParams, Compositor
 from scene3d.render import Renderer
 from scene3d.scene import Scene
 from scene3d.writers.dataset import DatasetSpec, finish_dataset, write_image
@@ -152,29 +152,39 @@ def object_order(assets: list[ObjectAsset], count: int, seed: int, index: int) -
     return [assets[int(d)] for d in draws]
 
 
+@dataclass(frozen=True)
+class ComparisonPlan:
+    """What a comparison makes: ``images`` composites of ``per_image`` objects per method, image
+    ``i`` seeded (``seed``, i); the 3D compositor's and the 2D method's settings."""
+
+    images: int
+    per_image: int
+    seed: int
+    composite: CompositeParams = CompositeParams()
+    paste: PasteParams = PasteParams()
+
+
 def compare(
     scene: Scene,
     geometry: SceneGeometry,
     assets: list[ObjectAsset],
     variants: list[Variant],
-    images: int,
-    objects_per_image: int,
-    seed: int,
+    plan: ComparisonPlan,
     renderer: Renderer,
     out: Path,
-    params: CompositeParams = CompositeParams(),
 ) -> list[MethodMetrics]:
-    """Run the 3D compositor (blended as ``params.blend`` says) and each 2D variant (Poisson or
-    plain paste as the variant says; ``params.max_overlap`` as their overlap cap if set); write
+    """Run the 3D compositor (blended as ``plan.composite.blend`` says) and each 2D variant
+    (Poisson or plain paste as the variant says; the 3D overlap cap, if set, as theirs too); write
     each method's dataset under ``out`` (``out/3D``, ``out/SP-BL-SS``, ...),
     ``out/comparison.json`` and ``out/report.html``."""
+    images, objects_per_image, seed = plan.images, plan.per_image, plan.seed
     spec = DatasetSpec.for_assets(assets, (scene.scene_id,))
-    params = replace(params, sensor_depth=False)  # the yardstick is the geometry, not the sensor
-    prepared = prepare_scene(scene, geometry, params)
-    # the 2D methods keep the paper's 40% overlap cap unless the comparison sets one for all
-    paste_params = (
-        PasteParams() if params.max_overlap is None else PasteParams(max_overlap=params.max_overlap)
-    )
+    params = replace(plan.composite, sensor_depth=False)  # the yardstick is the geometry, not the sensor
+    compositor = Compositor(renderer, params)
+    prepared = compositor.prepare(scene, geometry)
+    # the 2D methods keep their cap (the paper's 40%) unless the comparison sets one for all
+    cap = params.max_overlap
+    paste_params = plan.paste if cap is None else replace(plan.paste, max_overlap=cap)
     views = {a.name: object_views(a, renderer) for a in assets}
     for asset in assets:
         _ = asset.resting_poses  # computed once per asset: keep it out of the timings
@@ -185,10 +195,7 @@ def compare(
         order = object_order(assets, objects_per_image, seed, index)
         rng_seed = [seed, index]
         start = time.perf_counter()
-        composite = make_composite(
-            scene, geometry, assets, objects_per_image, np.random.default_rng(rng_seed), renderer,
-            None, params, prepared, order,
-        )  # fmt: skip
+        composite = compositor.make_ordered(prepared, order, np.random.default_rng(rng_seed))
         seconds = time.perf_counter() - start
         bases = []
         for p in composite.placements:

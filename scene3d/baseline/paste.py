@@ -38,6 +38,7 @@ from scene3d.errors import InputError
 from scene3d.objects import ObjectAsset
 from scene3d.render import Lighting, Renderer, canvas_window
 from scene3d.scene import Scene
+from scene3d.settings import setting
 from scene3d.timing import stage
 
 POSITIONS_2D = ("RP", "SP")
@@ -189,11 +190,14 @@ class PasteParams:
         min_size_px: a resized view smaller than this on a side is refused.
     """
 
-    max_overlap: float = 0.4
-    depth_window_px: int = 21
-    attempts_per_object: int = 100
+    max_overlap: float = setting(
+        0.4, low=0.0, high=1.0, help="the 2D method's occlusion cap between two pasted masks, as a share "
+        "of the smaller (the paper's 0.4)",
+    )  # fmt: skip
+    depth_window_px: int = setting(21, low=1, high=1001)
+    attempts_per_object: int = setting(100, low=1, high=100_000)
     update_boxes: bool = False
-    min_size_px: int = 4
+    min_size_px: int = setting(4, low=1, high=10_000)
 
 
 @dataclass(frozen=True, eq=False)

@@ -22,11 +22,11 @@ import scipy
 import shapely
 from scipy.spatial import cKDTree
 
-from scene3d.appearance import SensorProfile
+from scene3d.appearance import BlurNoiseProfile
 from scene3d.compose import OcclusionReference
 from scene3d.geometry import Gravity, Plane, PlaneParams, SceneGeometry, SupportSurface, analyse_scene
 from scene3d.io.cache import cache_key, cached_record, record_digest
-from scene3d.pipeline import CompositeParams, ScenePreparation, prepare_scene
+from scene3d.pipeline import CompositeParams, PreparedScene, prepare_scene
 from scene3d.placement import PLACEMENT_RECORDS, PlacementSpace, PlaneEvidence, PlaneObstacles, SupportCells
 from scene3d.scene import Scene
 from scene3d.sensor import DepthSensor
@@ -38,8 +38,8 @@ kitchen of 640 x 480 takes about 40 MB): the least recently used go first."""
 GEOMETRY_CLASSES = (SceneGeometry, Gravity, Plane, SupportSurface)
 """The dataclasses a SceneGeometry is made of."""
 
-PREPARATION_CLASSES = (ScenePreparation, *PLACEMENT_RECORDS, OcclusionReference, SensorProfile, DepthSensor)
-"""The dataclasses a ScenePreparation is made of, its surfaces left out (they are
+PREPARATION_CLASSES = (PreparedScene, *PLACEMENT_RECORDS, OcclusionReference, BlurNoiseProfile, DepthSensor)
+"""The dataclasses a PreparedScene is made of, its surfaces left out (they are
 the geometry's targets)."""
 
 
@@ -176,9 +176,9 @@ def _plausible_cells(cells: object, count: int) -> bool:
 def _plausible_preparation(
     prepared: object, scene: Scene, targets: tuple[SupportSurface, ...], params: CompositeParams
 ) -> bool:
-    """Whether a ScenePreparation read back is made as prepare_scene makes one over ``targets``
+    """Whether a PreparedScene read back is made as prepare_scene makes one over ``targets``
     (types, dtypes, shapes, index ranges, finite coordinates); values are not checked further."""
-    if not isinstance(prepared, ScenePreparation) or not isinstance(prepared.space, PlacementSpace):
+    if not isinstance(prepared, PreparedScene) or not isinstance(prepared.space, PlacementSpace):
         return False
     space, count, image_shape = prepared.space, len(targets), scene.depth_m.shape
     fields = (space.pixel_indices, space.pixel_uv_m, space.obstacles, space.same_plane, space.outline)
@@ -221,10 +221,10 @@ def _plausible_preparation(
             _array(a, "f", 2) and a.shape == image_shape
             for a in (prepared.occlusion.surface_m, prepared.occlusion.tolerance_m)
         )
-        and (prepared.sensor is None) == (params.sensor is None)
+        and (prepared.blur_noise is None) == (not params.blur_noise)
         and _optional(
-            prepared.sensor,
-            lambda p: isinstance(p, SensorProfile) and _number(p.blur_sigma_px) and _number(p.noise_sigma),
+            prepared.blur_noise,
+            lambda p: isinstance(p, BlurNoiseProfile) and _number(p.blur_sigma_px) and _number(p.noise_sigma),
         )
         and (prepared.depth_sensor is None) == (not params.sensor_depth)
         and _optional(
@@ -250,20 +250,22 @@ def analysed_scene(scene: Scene, params: PlaneParams = PlaneParams()) -> SceneGe
     )
 
 
-def prepared_scene(scene: Scene, geometry: SceneGeometry, params: CompositeParams) -> ScenePreparation:
+def prepared_scene(scene: Scene, geometry: SceneGeometry, params: CompositeParams) -> PreparedScene:
     """prepare_scene(scene, geometry, params), from the cache when it holds it (the key holds
     the geometry's targets, which the preparation is built over)."""
-    inputs = (params.placement.clearance_m, params.occlusion, params.sensor is not None, params.sensor_depth)
+    inputs = (params.placement.clearance_m, params.occlusion, params.blur_noise, params.sensor_depth)
     key = cache_key(
         "preparation", code_digest(), scene_digest(scene), record_digest(geometry.targets), repr(inputs)
     )
 
-    def compute() -> ScenePreparation:
+    def compute() -> PreparedScene:  # kept without the scene and geometry it is keyed by
         prepared = prepare_scene(scene, geometry, params)
-        return dataclasses.replace(prepared, space=dataclasses.replace(prepared.space, surfaces=()))
+        space = dataclasses.replace(prepared.space, surfaces=())
+        return dataclasses.replace(prepared, scene=None, geometry=None, space=space)
 
-    def plausible(prepared: ScenePreparation) -> bool:
+    def plausible(prepared: PreparedScene) -> bool:
         return _plausible_preparation(prepared, scene, geometry.targets, params)
 
     stored = cached_record("scenes", key, compute, PREPARATION_CLASSES, plausible, SCENES_CACHE_BYTES)
-    return dataclasses.replace(stored, space=dataclasses.replace(stored.space, surfaces=geometry.targets))
+    space = dataclasses.replace(stored.space, surfaces=geometry.targets)
+    return dataclasses.replace(stored, scene=scene, geometry=geometry, space=space)

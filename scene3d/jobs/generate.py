@@ -32,9 +32,7 @@ import numpy as np
 from tqdm import tqdm
 
 from scene3d import __version__
-from scene3d.appearance import SensorParams, ShadowParams
 from scene3d.baseline.paste import ObjectView, PasteParams, object_views, parse_variant, paste_composite
-from scene3d.compose import BLENDERS, HolePolicy, OcclusionParams
 from scene3d.composite import Composite
 from scene3d.errors import InputError, excerpt
 from scene3d.geometry import SceneGeometry
@@ -52,11 +50,10 @@ from scene3d.io.files import (
 )
 from scene3d.jobs.engines import make_engine
 from scene3d.objects import ObjectAsset
-from scene3d.pipeline import CompositeParams, ScenePreparation, make_composite
-from scene3d.placement import POSITIONS, PlacementParams
-from scene3d.render import PyrenderRenderer, Renderer
+from scene3d.pipeline import CompositeParams, Compositor, PreparedScene
+from scene3d.render import PyrenderRenderer
 from scene3d.scene import Scene
-from scene3d.settings import from_mapping
+from scene3d.settings import check_ranges, from_mapping, plain, setting
 from scene3d.timing import stage
 from scene3d.writers.dataset import (
     FORMATS,
@@ -69,59 +66,49 @@ from scene3d.writers.dataset import (
     write_encoded,
 )
 
+MAX_OBJECTS_PER_IMAGE = 1000
+"""Most objects one composite may ask for (far more than an image holds: placement stops when
+no spot is left, see CompositeParams.rejection_budget)."""
+MAX_IMAGES = 10**7
+"""Most composites one job makes (its records and summary are held in memory)."""
+MAX_WORKERS = 256
+"""Most worker processes one job starts."""
+
 
 @dataclass(frozen=True)
 class JobConfig:
-    """Everything that decides a dataset's bytes (and nothing that does not, such as workers).
+    """Everything that decides a dataset's bytes (and nothing that does not, such as workers):
+    the job's own settings and, nested, those of the stages (the YAML job file is this tree).
 
     Attributes:
         scenes: scene ids, scene folders, or shell patterns over catalog ids (``nyu_kitchen_*``).
         assets: object names; a built-in base name (``soda_can``) means all its variants.
         images: composites to make.
-        objects_per_image: objects asked for in each composite.
+        per_image: objects asked for in each composite.
         seed: the job's seed (see the module docstring).
-        blend: blending mode, a key of scene3d.compose.BLENDERS.
         formats: annotation formats besides COCO (see scene3d.writers.dataset.FORMATS).
-        upright: probability that a mesh stands upright rather than lying.
-        positions: "area" (over each plane's hull, hidden parts included) or "pixels" (over
-            the visible surface pixels, as the RSS 2017 paper); see PlacementParams.
-        colour_match: colour matching strength, 0 (off) to 1.
-        hole_policy: a scene3d.compose.HolePolicy value.
-        scene_occlusion: the scene hides objects behind its surfaces (False: objects are drawn
-            over it and hide only one another; an ablation).
-        min_visib_fract: objects less visible than this are re-drawn.
-        max_overlap: the RSS 2017 occlusion cap between two silhouettes (None = no cap).
-        shadow_strength: darkness of contact shadows, 0 (off) to 1.
-        sensor_effects: match the background's blur and noise.
-        sensor_depth: read the objects' depth as the scene's depth sensor would (noise,
-            quantisation, holes; see scene3d.sensor); annotations stay exact.
-        antialias: anti-alias the objects' colour edges (4x multisampling, about three times the
-            rendering time on a software renderer; see CompositeParams).
         previews: write preview pictures with boxes.
         method: "3d" (the compositor) or a 2D baseline variant such as "SP-BL-SS" (see
-            scene3d.baseline.paste; blend, positions and the 3D appearance settings do not apply).
+            scene3d.baseline.paste; then ``paste`` applies, ``composite`` does not).
+        composite: the 3D compositor's settings (scene3d.pipeline.CompositeParams).
+        paste: the 2D baseline's settings (scene3d.baseline.paste.PasteParams).
     """
 
     scenes: tuple[str, ...]
     assets: tuple[str, ...] = ("soda_can",)
-    images: int = 1
-    objects_per_image: int = 4
-    seed: int = 0
-    blend: str = CompositeParams.blend
-    formats: tuple[str, ...] = ("coco",)
-    upright: float = PlacementParams.upright_probability
-    positions: str = PlacementParams.positions
-    colour_match: float = CompositeParams.colour_match
-    hole_policy: str = OcclusionParams.hole_policy.value
-    scene_occlusion: bool = OcclusionParams.scene
-    min_visib_fract: float = CompositeParams.min_visib_fract
-    max_overlap: float | None = CompositeParams.max_overlap
-    shadow_strength: float = ShadowParams.strength
-    sensor_effects: bool = True
-    sensor_depth: bool = CompositeParams.sensor_depth
-    antialias: bool = CompositeParams.antialias
-    previews: bool = True
-    method: str = "3d"
+    images: int = setting(1, low=1, high=MAX_IMAGES)
+    per_image: int = setting(4, low=1, high=MAX_OBJECTS_PER_IMAGE, help="objects per composite")
+    seed: int = setting(0, low=0, help="random seed; image i uses the seed (SEED, i)")
+    formats: tuple[str, ...] = setting(
+        ("coco",), help=f"comma-separated annotation formats among {', '.join(FORMATS)} (COCO is always "
+        "written)",
+    )  # fmt: skip
+    previews: bool = setting(True, help="write preview pictures with boxes")
+    method: str = setting(
+        "3d", help="3d (the compositor) or a 2D baseline variant such as SP-BL-SS (see `compare`)"
+    )
+    composite: CompositeParams = setting(factory=CompositeParams)
+    paste: PasteParams = setting(factory=PasteParams, option_prefix="paste")
 
     def __post_init__(self) -> None:
         for name in ("scenes", "assets", "formats"):
@@ -137,54 +124,37 @@ class JobConfig:
             fail("scenes", "no scene given")
         if not self.assets:
             fail("assets", "no object given")
-        if self.images < 1 or self.objects_per_image < 1:
-            fail("images" if self.images < 1 else "objects_per_image", "must be at least 1")
-        if self.images > MAX_IMAGES:
-            fail("images", f"must be 1-{MAX_IMAGES}, got {self.images}")
-        if self.objects_per_image > MAX_OBJECTS_PER_IMAGE:
-            limit = MAX_OBJECTS_PER_IMAGE
-            fail("objects_per_image", f"must be at most {limit}, got {self.objects_per_image}")
-        if self.seed < 0:
-            fail("seed", f"must be 0 or more, got {self.seed}")
-        if self.blend not in BLENDERS:
-            fail("blend", f"unknown mode {self.blend!r} (use {', '.join(sorted(BLENDERS))})")
+        check_ranges(self, where)
         unknown = sorted(set(self.formats) - set(FORMATS))
         if unknown:
             fail("formats", f"unknown format(s) {', '.join(unknown)} (use {', '.join(FORMATS)})")
-        if self.positions not in POSITIONS:
-            fail("positions", f"unknown mode {self.positions!r} (use {', '.join(POSITIONS)})")
-        if self.hole_policy not in {p.value for p in HolePolicy}:
-            fail("hole_policy", f"unknown policy {self.hole_policy!r}")
-        for key in ("upright", "colour_match", "min_visib_fract", "shadow_strength"):
-            if not 0.0 <= getattr(self, key) <= 1.0:
-                fail(key, f"must be between 0 and 1, got {getattr(self, key)}")
         if self.method != "3d":
             try:
                 parse_variant(self.method)
             except InputError as error:
                 fail("method", f"{error.reason}, or 3d")
-        if self.max_overlap is not None and not 0.0 <= self.max_overlap <= 1.0:
-            fail("max_overlap", f"must be between 0 and 1, got {self.max_overlap}")
-
-    def composite_params(self) -> CompositeParams:
-        """The pipeline parameters this config stands for."""
-        return CompositeParams(
-            placement=PlacementParams(upright_probability=self.upright, positions=self.positions),
-            occlusion=OcclusionParams(hole_policy=HolePolicy(self.hole_policy), scene=self.scene_occlusion),
-            colour_match=self.colour_match,
-            shadows=ShadowParams(strength=self.shadow_strength),
-            sensor=SensorParams() if self.sensor_effects else None,
-            blend=self.blend,
-            sensor_depth=self.sensor_depth,
-            antialias=self.antialias,
-            min_visib_fract=self.min_visib_fract,
-            max_overlap=self.max_overlap,
-        )
 
     def to_json(self) -> dict:
-        """The config as plain JSON values."""
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
+        """The config as plain JSON values (the job file's tree)."""
+        return plain(self)
 
+
+RENAMED_KEYS = {
+    "objects_per_image": "per_image",
+    "blend": "composite.blend",
+    "upright": "composite.placement.upright",
+    "positions": "composite.placement.positions",
+    "colour_match": "composite.colour_match",
+    "hole_policy": "composite.occlusion.hole_policy",
+    "scene_occlusion": "composite.occlusion.scene_occlusion",
+    "min_visib_fract": "composite.min_visible",
+    "max_overlap": "composite.max_overlap (and paste.max_overlap for a 2D method)",
+    "shadow_strength": "composite.shadow",
+    "sensor_effects": "composite.blur_noise",
+    "sensor_depth": "composite.sensor_depth",
+    "antialias": "composite.antialias",
+}
+"""The flat keys of earlier job files -> where the setting is in the tree (refused, named)."""
 
 _LIST_KEYS = ("scenes", "assets", "formats")
 
@@ -192,7 +162,12 @@ _LIST_KEYS = ("scenes", "assets", "formats")
 def read_config(path: Path) -> dict:
     """The settings of a YAML job file, every key and value checked (InputError naming the file),
     also those a command-line flag will override: a mistake in the file is never hidden."""
-    values = read_settings(path, {f.name for f in dataclasses.fields(JobConfig)}, "job settings")
+    fields = {f.name for f in dataclasses.fields(JobConfig)}
+    values = read_settings(path, fields | set(RENAMED_KEYS), "job settings")
+    for old in values:
+        if old in RENAMED_KEYS and old not in fields:
+            new = RENAMED_KEYS[old]
+            raise InputError(path, f"{old}: is now {new} (the job file is a tree, see docs/cli.md)")
     for key in _LIST_KEYS:
         if isinstance(values.get(key), str):
             values[key] = [item.strip() for item in values[key].split(",") if item.strip()]
@@ -242,12 +217,12 @@ def _fingerprints(refs: tuple[str, ...], assets: tuple[str, ...], data: Path | N
 
 @dataclass(eq=False)
 class _UsableScene:
-    """An analysed scene with a support surface; ``preparation`` (3D compositor only) is made at
+    """An analysed scene with a support surface; ``prepared`` (3D compositor only) is made at
     its first image, so a job's scene checks before the first image only analyse."""
 
     scene: Scene
     geometry: SceneGeometry
-    preparation: ScenePreparation | None = None
+    prepared: PreparedScene | None = None
 
 
 @dataclass(frozen=True)
@@ -255,14 +230,6 @@ class _UnusableScene:
     scene_id: str
     reason: str
 
-
-MAX_OBJECTS_PER_IMAGE = 1000
-"""Most objects one composite may ask for (far more than an image holds: placement stops when
-no spot is left, see CompositeParams.rejection_budget)."""
-MAX_IMAGES = 10**7
-"""Most composites one job makes (its records and summary are held in memory)."""
-MAX_WORKERS = 256
-"""Most worker processes one job starts."""
 
 SCENES_KEPT = 4
 """Analysed scenes a worker keeps: memory stays flat over any number of scenes."""
@@ -274,12 +241,11 @@ class _Worker:
     def __init__(self, config: JobConfig, data: Path | None) -> None:
         self.config = config
         self.data = data
-        self.params = config.composite_params()
         self.assets: list[ObjectAsset] = catalog.load_objects(list(config.assets), data)
         if config.method == "3d":
             for asset in self.assets:  # the stable poses, once per worker before the first image
                 asset.resting_poses  # noqa: B018
-        self.renderer: Renderer | None = None
+        self.compositor: Compositor | None = None
         self.scenes: collections.OrderedDict[str, _UsableScene | _UnusableScene] = collections.OrderedDict()
         self.views: dict[str, tuple[ObjectView, ...]] = {}
 
@@ -302,12 +268,12 @@ class _Worker:
             self.scenes.popitem(last=False)
         return prepared
 
-    def preparation(self, prepared: _UsableScene) -> ScenePreparation:
-        """The scene's preparation for the 3D compositor, made (or read from the cache) once."""
-        if prepared.preparation is None:
+    def prepared(self, usable: _UsableScene) -> PreparedScene:
+        """The scene prepared for the 3D compositor, made (or read from the cache) once."""
+        if usable.prepared is None:
             with stage("planes"):
-                prepared.preparation = prepared_scene(prepared.scene, prepared.geometry, self.params)
-        return prepared.preparation
+                usable.prepared = prepared_scene(usable.scene, usable.geometry, self.config.composite)
+        return usable.prepared
 
     def spec(self, scene_ids: tuple[str, ...]) -> DatasetSpec:
         return DatasetSpec.for_assets(self.assets, scene_ids, self.config.formats, self.config.previews)
@@ -316,22 +282,12 @@ class _Worker:
         """Composite image ``index`` on scene ``ref``, encoded as the dataset's files."""
         prepared = self.prepare(ref)
         assert isinstance(prepared, _UsableScene), "only usable scenes get images"
-        if self.renderer is None:
-            self.renderer = PyrenderRenderer()
+        if self.compositor is None:
+            self.compositor = Compositor(PyrenderRenderer(), self.config.composite)
         seed = [self.config.seed, index]
         rng = np.random.default_rng(seed)
         if self.config.method == "3d":
-            composite = make_composite(
-                prepared.scene,
-                prepared.geometry,
-                self.assets,
-                self.config.objects_per_image,
-                rng,
-                self.renderer,
-                None,
-                self.params,
-                self.preparation(prepared),
-            )
+            composite = self.compositor.make(self.prepared(prepared), self.assets, self.config.per_image, rng)
         else:
             composite = self.paste(prepared, rng)
         with stage("encode"):
@@ -341,8 +297,8 @@ class _Worker:
         """A 2D baseline composite: objects drawn uniformly, pasted as the config's variant."""
         for asset in self.assets:
             if asset.name not in self.views:
-                self.views[asset.name] = object_views(asset, self.renderer)
-        draws = rng.integers(len(self.assets), size=self.config.objects_per_image)
+                self.views[asset.name] = object_views(asset, self.compositor.renderer)
+        draws = rng.integers(len(self.assets), size=self.config.per_image)
         targets = prepared.geometry.targets
         return paste_composite(
             prepared.scene,
@@ -351,13 +307,13 @@ class _Worker:
             [self.views[self.assets[int(d)].name] for d in draws],
             parse_variant(self.config.method),
             rng,
-            PasteParams(max_overlap=0.4 if self.config.max_overlap is None else self.config.max_overlap),
+            self.config.paste,
         )
 
     def close(self) -> None:
-        if self.renderer is not None:
-            self.renderer.close()
-            self.renderer = None
+        if self.compositor is not None:
+            self.compositor.renderer.close()
+            self.compositor = None
 
 
 _WORKER: _Worker | None = None
@@ -386,7 +342,7 @@ def _check_scene(task: tuple[str, bool]) -> tuple[str, str | None]:
     if isinstance(prepared, _UnusableScene):
         return prepared.scene_id, prepared.reason
     if prepare_now and _WORKER.config.method == "3d":
-        _WORKER.preparation(prepared)
+        _WORKER.prepared(prepared)
     return prepared.scene.scene_id, None
 
 
@@ -513,7 +469,7 @@ def _summary(records: list[_Brief], spec: DatasetSpec, config: JobConfig, skippe
         refusals.update(record.placement_refusals)
     return {
         "images": len(records),
-        "objects_asked": len(records) * config.objects_per_image,
+        "objects_asked": len(records) * config.per_image,
         "objects_placed": sum(r.objects_placed for r in records),
         "instances": sum(per_category.values()),
         "instances_per_category": dict(sorted(per_category.items())),

@@ -36,11 +36,12 @@ from scene3d.io.images import encode_jpeg, read_rgb
 from scene3d.io.sequences import read_sequence
 from scene3d.io.tum import TUM_INTRINSICS
 from scene3d.jobs.engines import make_engine
-from scene3d.pipeline import CompositeParams
+from scene3d.jobs.generate import MAX_OBJECTS_PER_IMAGE
+from scene3d.pipeline import CompositeParams, Compositor
 from scene3d.render import PyrenderRenderer
 from scene3d.sequence import (
+    PreparedSequence,
     Sequence,
-    SequenceLook,
     SequenceWorld,
     WorldObject,
     analyse_sequence,
@@ -50,6 +51,7 @@ from scene3d.sequence import (
     sequence_look,
     with_poses,
 )
+from scene3d.settings import check_ranges, plain, setting
 from scene3d.writers.dataset import (
     DatasetSpec,
     EncodedImage,
@@ -70,7 +72,9 @@ from scene3d.writers.video import (
 
 @dataclass(frozen=True)
 class SequenceConfig:
-    """What decides a sequence dataset's bytes.
+    """What decides a sequence dataset's bytes: the sequence's own settings and, nested, the
+    compositor's (the same tree as a job's ``composite``: blend, colour match, shadows, blur and
+    noise, sensor depth, and the placement settings that apply in a world).
 
     Attributes:
         sequence: the sequence folder (TUM, Redwood/ICL or scene3d format; scene3d.io.sequences).
@@ -84,18 +88,32 @@ class SequenceConfig:
             apart (median) through the poses.
         camera: the intrinsics of sequences that do not carry them (a key of scene3d.io.tum.TUM_INTRINSICS).
         previews: write the track pictures and the preview video.
+        composite: the compositor's settings (scene3d.pipeline.CompositeParams).
     """
 
     sequence: str
     trajectory: str | None = None
     assets: tuple[str, ...] = ("soda_can",)
-    per_image: int = 4
-    seed: int = 0
-    keyframe_step: int = 5
-    odometry: bool = False
-    max_pose_disagreement_m: float = 0.05
-    camera: str = "default"
-    previews: bool = True
+    per_image: int = setting(
+        4, low=1, high=MAX_OBJECTS_PER_IMAGE, help="objects placed in the world (frames show those in view)"
+    )
+    seed: int = setting(0, low=0, help="random seed")
+    keyframe_step: int = setting(
+        5, low=1, high=100_000, help="every this-many-th frame is analysed for surfaces"
+    )
+    odometry: bool = setting(
+        False, help="estimate the poses by RGB-D odometry even where the sequence has some"
+    )
+    max_pose_disagreement_m: float = setting(
+        0.05, low=1e-6, high=100.0,
+        help="refuse poses under which consecutive frames' readings land this many metres apart (median)",
+    )  # fmt: skip
+    camera: str = setting(
+        "default", choices=tuple(sorted(TUM_INTRINSICS)),
+        help="intrinsics of sequences without their own (TUM's sensors; default the PrimeSense one)",
+    )  # fmt: skip
+    previews: bool = setting(True, help="write the track pictures and the preview video")
+    composite: CompositeParams = setting(factory=CompositeParams)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "assets", tuple(self.assets))
@@ -105,10 +123,7 @@ class SequenceConfig:
 class _Prepared:
     """Everything every frame's composite shares."""
 
-    sequence: Sequence
-    world: SequenceWorld
-    objects: list[WorldObject]
-    look: SequenceLook
+    video: PreparedSequence
     spec: DatasetSpec
     params: CompositeParams
     seed: int
@@ -116,31 +131,29 @@ class _Prepared:
 
 
 _PREPARED: _Prepared | None = None
-_RENDERER: PyrenderRenderer | None = None
+_COMPOSITOR: Compositor | None = None
 
 
 def _start(prepared: _Prepared) -> None:
-    global _PREPARED, _RENDERER
+    global _PREPARED, _COMPOSITOR
     _stop()
-    _PREPARED, _RENDERER = prepared, PyrenderRenderer()
+    _PREPARED, _COMPOSITOR = prepared, Compositor(PyrenderRenderer(), prepared.params)
 
 
 def _stop() -> None:
-    global _PREPARED, _RENDERER
-    if _RENDERER is not None:
-        _RENDERER.close()
-    _PREPARED, _RENDERER = None, None
+    global _PREPARED, _COMPOSITOR
+    if _COMPOSITOR is not None:
+        _COMPOSITOR.renderer.close()
+    _PREPARED, _COMPOSITOR = None, None
 
 
 def _frame_task(index: int) -> tuple[EncodedImage, list[float | None]]:
     """Frame ``index`` composited and encoded, and its objects' base residuals."""
     p = _PREPARED
     rng = np.random.default_rng([p.seed, 1, index])
-    composite, residuals = frame_composite(
-        p.sequence, index, p.world, p.objects, p.look, _RENDERER, rng, p.params
-    )
+    composite, residuals = frame_composite(p.video, index, _COMPOSITOR, rng)
     encoded = encode_image(index, composite, [p.seed, 1, index], p.spec)
-    encoded.record["bop"]["camera"].update(world_camera_entry(np.linalg.inv(p.sequence.poses[index])))
+    encoded.record["bop"]["camera"].update(world_camera_entry(np.linalg.inv(p.video.sequence.poses[index])))
     if p.previews:
         encoded.files[f"tracks/{index:06d}.jpg"] = encode_jpeg(
             draw_tracks(composite.rgb, list(composite.annotations))
@@ -191,14 +204,13 @@ def run_sequence(
     config: SequenceConfig, out: Path, workers: int = 1, data: Path | None = None, overwrite: bool = False
 ) -> dict:
     """Make the sequence dataset of ``config`` in ``out`` (see the module docstring); its summary."""
-    if config.per_image < 1 or config.keyframe_step < 1:
-        raise InputError("config", "per_image and keyframe_step must be at least 1")
+    check_ranges(config, "config")
     sequence, trajectory = load_sequence(config)
     assets = catalog.load_objects(list(config.assets), data)
-    params = CompositeParams()
+    params = config.composite
     world = analyse_sequence(sequence, config.keyframe_step)
     objects = place_in_world(
-        world, sequence, assets, config.per_image, np.random.default_rng([config.seed, 0])
+        world, sequence, assets, config.per_image, np.random.default_rng([config.seed, 0]), params
     )
     if not objects:
         raise InputError(config.sequence, "no object could be placed on the sequence's support surfaces")
@@ -208,7 +220,8 @@ def run_sequence(
     finally:
         renderer.close()
     spec = DatasetSpec.for_assets(assets, (sequence.sequence_id,), ("coco", "bop"), config.previews)
-    prepared = _Prepared(sequence, world, objects, look, spec, params, config.seed, config.previews)
+    video = PreparedSequence(sequence, world, objects, look)
+    prepared = _Prepared(video, spec, params, config.seed, config.previews)
     frames = len(sequence.frames)
     residuals: list[list[float | None]] = [[] for _ in range(frames)]
     engine = make_engine("local", _start, _stop, (prepared,), workers)
@@ -294,7 +307,7 @@ def _finish(
     write_member(folder, "summary.json", json_bytes(summary))
     manifest = {
         "scene3d_version": __version__,
-        "config": dataclasses.asdict(config),
+        "config": plain(config),
         "counts": {"frames": len(sequence.frames), "annotations": len(coco["annotations"])},
     }
     write_member(folder, "manifest.json", json_bytes(manifest))
