@@ -11,15 +11,15 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from scene3d.appearance import (
-    SensorParams,
+    BlurNoiseParams,
     ShadowParams,
+    blur_noise_profile,
     distance_to_convex_polygon,
     estimate_blur_sigma_px,
     estimate_noise_sigma,
     gray,
+    match_blur_noise,
     match_colour,
-    match_sensor,
-    sensor_profile,
     shadow_factors,
 )
 from scene3d.compose import Layer
@@ -109,17 +109,17 @@ def test_sensor_matching_gives_objects_the_background_blur_and_noise() -> None:
     instances = np.zeros(board.shape, np.int32)
     instances[40:120, 40:120] = 1
     sharp_object = Layer(np.dstack([board] * 3), np.ones(board.shape, np.float32))
-    profile = sensor_profile(background)
+    profile = blur_noise_profile(background)
     assert profile.blur_sigma_px == pytest.approx(np.hypot(blur, estimate_blur_sigma_px(board)), rel=0.15)
     assert profile.noise_sigma == pytest.approx(noise, rel=0.2)
-    (matched,) = match_sensor([sharp_object], instances, profile, np.random.default_rng(2))
+    (matched,) = match_blur_noise([sharp_object], instances, profile, np.random.default_rng(2))
     inside = instances == 1
     composite = gray(matched.rgb)
     assert estimate_blur_sigma_px(composite, inside) == pytest.approx(profile.blur_sigma_px, rel=0.25)
     assert estimate_noise_sigma(composite, inside) == pytest.approx(noise, rel=0.25)
     # the noise is confined to the box of the visible pixels
-    (blurred_only,) = match_sensor(
-        [sharp_object], instances, profile, np.random.default_rng(2), SensorParams(noise=False)
+    (blurred_only,) = match_blur_noise(
+        [sharp_object], instances, profile, np.random.default_rng(2), BlurNoiseParams(noise=False)
     )
     outside = np.ones(board.shape, bool)
     outside[40:120, 40:120] = False

@@ -12,11 +12,11 @@ from scene3d.geometry import PlaneParams, analyse_scene, estimate_gravity, extra
 from scene3d.io.catalog import load_objects
 from scene3d.io.folder import write_scene_folder
 from scene3d.library import soda_can
-from scene3d.pipeline import CompositeParams, make_composite
+from scene3d.pipeline import CompositeParams
 from scene3d.scene import Scene
 
 from scenes import NYU, camera_pose, look_down_at, support_frame
-from tests_support import run_cli
+from tests_support import composite_on, run_cli
 
 DESK = ((-0.8, 0.5, 0.0), (0.8, 1.5, 0.75))  # 1.6 m x 1.0 m, 0.75 m high
 LOW_TABLE = ((-0.5, 1.2, 0.0), (0.5, 1.9, 0.5))
@@ -46,7 +46,7 @@ def test_a_camera_at_cart_height_puts_objects_on_the_cart_top_not_the_floor(rend
     floors = [s for s in geometry.surfaces if s.kind == "floor"]
     assert floors and all(s.camera_height_m == pytest.approx(0.91, abs=0.02) for s in floors)
     assert [round(s.height_above_floor_m, 2) for s in geometry.targets] == [0.5]
-    composite = make_composite(scene, geometry, [soda_can(0)], 3, np.random.default_rng(0), renderer)
+    composite = composite_on(scene, geometry, [soda_can(0)], 3, np.random.default_rng(0), renderer)
     for placement in composite.placements:
         assert geometry.targets[placement.surface_index].height_above_floor_m == pytest.approx(0.5, abs=0.02)
 
@@ -105,7 +105,7 @@ def test_objects_stand_only_within_the_plane_range_and_large_enough_to_see(rende
     scene, _ = support_frame(camera_pose((0.0, -0.5, 1.6), 12.0), [])
     geometry = analyse_scene(scene)
     params = CompositeParams()
-    composite = make_composite(
+    composite = composite_on(
         scene, geometry, [soda_can(0)], 8, np.random.default_rng(2), renderer, params=params
     )
     assert composite.placements
@@ -125,7 +125,7 @@ def test_a_tiny_minimum_size_and_a_long_range_allow_far_objects(renderer) -> Non
 
     params = CompositeParams()
     params = replace(params, placement=replace(params.placement, max_depth_m=20.0, min_projected_px=1.0))
-    composite = make_composite(
+    composite = composite_on(
         scene, geometry, [soda_can(0)], 8, np.random.default_rng(2), renderer, params=params
     )
     assert max(p.pose[2, 3] for p in composite.placements) > 3.5

@@ -11,7 +11,7 @@ import cv2
 import numpy as np
 import pytest
 
-from scene3d.baseline.compare import compare
+from scene3d.baseline.compare import ComparisonPlan, compare
 from scene3d.baseline.paste import parse_variant
 from scene3d.geometry import analyse_scene
 from scene3d.library import bottle, mug, soda_can
@@ -108,9 +108,8 @@ def test_on_the_real_table_the_2d_baseline_violates_and_3d_does_not(
     scene = tabletop_scene(realdata, 0)
     geometry = analyse_scene(scene)
     variants = [parse_variant("RP-SI-RS"), parse_variant("SP-BL-SS")]
-    metrics = compare(
-        scene, geometry, [soda_can(0), mug(1), bottle(2)], variants, 3, 4, 2, renderer, tmp_path
-    )
+    plan = ComparisonPlan(images=3, per_image=4, seed=2)
+    metrics = compare(scene, geometry, [soda_can(0), mug(1), bottle(2)], variants, plan, renderer, tmp_path)
     ours, random, best = metrics
     assert (ours.depth_order_violation_share, ours.support_violation_share) == (0.0, 0.0)
     assert random.support_violation_share > best.support_violation_share

@@ -284,7 +284,7 @@ def datasets(tmp_path_factory) -> tuple[Path, Path]:
     root = tmp_path_factory.mktemp("detection")
     scenes = ("demo_kitchen_0001", "demo_dining_0001", "demo_shelf_0001")
     train = JobConfig(
-        scenes=scenes, assets=("soda_can", "mug"), images=12, objects_per_image=4, previews=False
+        scenes=scenes, assets=("soda_can", "mug"), images=12, per_image=4, previews=False
     )
     test = JobConfig(
         scenes=("demo_office_0001",), assets=("soda_can", "mug"), images=4, seed=9, previews=False

@@ -130,14 +130,14 @@ def test_without_scene_occlusion_nothing_of_the_scene_hides_an_object() -> None:
     depth[0, 0] = 0.0  # a hole
     seen = occlusion_reference(depth, OcclusionParams())
     assert np.all(seen.surface_m == 1.2)  # the hole filled from its neighbours
-    ablated = occlusion_reference(depth, OcclusionParams(scene=False))
+    ablated = occlusion_reference(depth, OcclusionParams(scene_occlusion=False))
     assert np.all(np.isinf(ablated.surface_m))
 
 
 @pytest.mark.slow
 def test_a_pretrained_detector_trains_saves_and_detects_at_its_resolution(tmp_path: Path) -> None:
     job = JobConfig(
-        scenes=("demo_kitchen_0001",), assets=("soda_can",), images=3, objects_per_image=3, previews=False
+        scenes=("demo_kitchen_0001",), assets=("soda_can",), images=3, per_image=3, previews=False
     )
     generate(job, tmp_path / "train")
     params = TrainParams(
@@ -157,7 +157,7 @@ def test_an_experiment_compares_a_against_every_other_set_and_trains_each_with_i
     tmp_path: Path, capsys
 ) -> None:
     job = JobConfig(
-        scenes=("demo_kitchen_0001",), assets=("soda_can",), images=3, objects_per_image=3, previews=False
+        scenes=("demo_kitchen_0001",), assets=("soda_can",), images=3, per_image=3, previews=False
     )
     generate(job, tmp_path / "train")
     generate(JobConfig(**{**job.__dict__, "seed": 7}), tmp_path / "test")

@@ -25,7 +25,7 @@ JOB = JobConfig(
     scenes=("demo_kitchen_0001", "demo_office_0001"),
     assets=("soda_can", "mug", "cereal_box"),
     images=5,
-    objects_per_image=3,
+    per_image=3,
     seed=11,
     formats=("coco", "yolo", "voc", "bop"),
 )
@@ -71,7 +71,7 @@ def wall_only_scene(folder: Path) -> Path:
 
 def test_a_scene_without_support_is_skipped_with_its_reason(tmp_path: Path) -> None:
     wall = wall_only_scene(tmp_path / "wall")
-    config = JobConfig(scenes=(str(wall), "demo_shelf_0001"), images=2, objects_per_image=2)
+    config = JobConfig(scenes=(str(wall), "demo_shelf_0001"), images=2, per_image=2)
     summary = generate(config, tmp_path / "out")
     assert summary["images_per_scene"] == {"demo_shelf_0001": 2}
     assert list(summary["scenes_skipped"]) == ["bare_wall"]
@@ -90,22 +90,28 @@ def test_only_unusable_scenes_is_an_error_and_writes_nothing(tmp_path: Path, cap
 
 def test_yaml_config_and_command_line_overrides(tmp_path: Path, capsys) -> None:
     config = tmp_path / "job.yaml"
-    config.write_text("scenes: [demo_shelf_0001]\nassets: bottle\nimages: 2\nobjects_per_image: 2\nseed: 4\n")
+    config.write_text(
+        "scenes: [demo_shelf_0001]\nassets: bottle\nimages: 2\nper_image: 2\nseed: 4\n"
+        "composite:\n  blend: poisson\n  shadow: 0.2\n  placement:\n    upright: 1.0\n"
+    )
     out = tmp_path / "out"
     code, printed, _ = run_cli(
-        capsys, "generate", "--config", str(config), "--images", "1", "--out", str(out)
+        capsys, "generate", "--config", str(config), "--images", "1", "--shadow", "0", "--out", str(out)
     )
     assert code == 0 and "wrote 1 composite(s)" in printed
     job = json.loads((out / "manifest.json").read_text())["config"]
-    assert (job["images"], job["seed"], job["assets"], job["objects_per_image"]) == (1, 4, ["bottle"], 2)
+    assert (job["images"], job["seed"], job["assets"], job["per_image"]) == (1, 4, ["bottle"], 2)
+    composite = job["composite"]  # the file's nested values kept, the flag's set over them
+    assert (composite["blend"], composite["shadow"], composite["placement"]["upright"]) == ("poisson", 0, 1)
+    assert composite["colour_match"] == 0.3  # a default the file did not name
 
 
 @pytest.mark.parametrize(
     ("text", "flag", "message"),
     [
         ("seed: abc\n", ["--seed", "3"], "seed: expected an integer, got 'abc'"),
-        ("antialias: 'yes'\n", ["--antialias"], "antialias: expected"),
-        ("sensor_depth: 'no'\n", ["--no-sensor-depth"], "sensor_depth: expected"),
+        ("composite:\n  antialias: 'yes'\n", ["--antialias"], "composite.antialias: expected"),
+        ("composite:\n  sensor_depth: 'no'\n", ["--no-sensor-depth"], "composite.sensor_depth: expected"),
     ],
 )
 def test_a_bad_config_value_is_refused_even_where_a_flag_overrides_it(
@@ -124,7 +130,15 @@ def test_a_bad_config_value_is_refused_even_where_a_flag_overrides_it(
     [
         ("scenes: [demo_shelf_0001]\nimagess: 3\n", "unknown key(s) imagess"),
         ("scenes: [demo_shelf_0001]\nimages: many\n", "images: expected an integer, got 'many'"),
-        ("scenes: [demo_shelf_0001]\nupright: 1.5\n", "upright: must be between 0 and 1, got 1.5"),
+        (
+            "scenes: [demo_shelf_0001]\ncomposite: {placement: {upright: 1.5}}\n",
+            "composite.placement.upright: must be between 0 and 1, got 1.5",
+        ),
+        ("scenes: [demo_shelf_0001]\nupright: 0.5\n", "upright: is now composite.placement.upright"),
+        ("scenes: [demo_shelf_0001]\nobjects_per_image: 2\n", "objects_per_image: is now per_image"),
+        ("scenes: [demo_shelf_0001]\ncomposite: {blend: smudge}\n", "composite.blend: unknown value 'smudge'"),
+        ("scenes: [demo_shelf_0001]\ncomposite: {shadows: 0.2}\n", "unknown key(s) composite.shadows"),
+        ("scenes: [demo_shelf_0001]\ncomposite: 3\n", "composite: expected a mapping, got 3"),
         ("scenes: [demo_shelf_0001]\nformats: [coco, kitti]\n", "unknown format(s) kitti"),
         ("- just\n- a list\n", "must be a mapping of job settings"),
         ("scenes: [demo_shelf_0001\n", "not valid YAML"),

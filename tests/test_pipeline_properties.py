@@ -15,12 +15,13 @@ from scene3d.compose import OcclusionParams
 from scene3d.geometry import analyse_scene
 from scene3d.io.catalog import load_scene
 from scene3d.library import bottle, cereal_box, mug, soda_can
-from scene3d.pipeline import CompositeParams, _rejection, make_composite, prepare_scene
+from scene3d.pipeline import CompositeParams, prepare_scene, rejection
 from scene3d.placement import place_asset, placement_space
 from scene3d.render import Lighting, render_objects
 from scene3d.scene import Scene
 
 from scenes import room_frame
+from tests_support import composite_on
 
 pytestmark = pytest.mark.slow  # every test here takes seconds (see docs/testing.md)
 
@@ -45,7 +46,7 @@ def test_composite_invariants(renderer, seed: int, count: int, name: str) -> Non
     scene, geometry = scene_and_geometry(name)
     # the exact object depth: what visibility is decided on (the sensor's readings are tested apart)
     params = CompositeParams(sensor_depth=False)
-    composite = make_composite(
+    composite = composite_on(
         scene, geometry, ASSETS, count, np.random.default_rng(seed), renderer, params=params
     )
     tolerance = OcclusionParams().tolerance_m(scene.depth_m)
@@ -105,11 +106,11 @@ def test_composite_invariants(renderer, seed: int, count: int, name: str) -> Non
 @pytest.mark.parametrize("name", ["room", "demo_kitchen_0001"])
 def test_same_seed_same_composite(renderer, name: str) -> None:
     scene, geometry = scene_and_geometry(name)
-    first = make_composite(scene, geometry, ASSETS, 5, np.random.default_rng([7, 0]), renderer)
-    second = make_composite(scene, geometry, ASSETS, 5, np.random.default_rng([7, 0]), renderer)
+    first = composite_on(scene, geometry, ASSETS, 5, np.random.default_rng([7, 0]), renderer)
+    second = composite_on(scene, geometry, ASSETS, 5, np.random.default_rng([7, 0]), renderer)
     np.testing.assert_array_equal(first.rgb, second.rgb)
     np.testing.assert_array_equal(first.instances, second.instances)
-    third = make_composite(scene, geometry, ASSETS, 5, np.random.default_rng([7, 1]), renderer)
+    third = composite_on(scene, geometry, ASSETS, 5, np.random.default_rng([7, 1]), renderer)
     assert not np.array_equal(first.instances, third.instances)
 
 
@@ -123,8 +124,8 @@ def test_the_papers_overlap_cap_holds_between_every_pair(renderer) -> None:
     capped, uncapped = [], []
     for seed in range(3):
         for cap, found in ((0.4, capped), (None, uncapped)):
-            params = CompositeParams(max_overlap=cap, sensor=None)
-            composite = make_composite(
+            params = CompositeParams(max_overlap=cap, blur_noise=False)
+            composite = composite_on(
                 scene, geometry, ASSETS, 8, np.random.default_rng([3, seed]), renderer, params=params
             )
             found.extend(pair_overlaps(composite))
@@ -134,11 +135,11 @@ def test_the_papers_overlap_cap_holds_between_every_pair(renderer) -> None:
 
 def test_a_high_visibility_floor_and_an_exhausted_budget(renderer) -> None:
     scene, geometry = scene_and_geometry("demo_kitchen_0001")
-    strict = CompositeParams(min_visib_fract=0.9, sensor=None)
-    composite = make_composite(scene, geometry, ASSETS, 6, np.random.default_rng(5), renderer, params=strict)
+    strict = CompositeParams(min_visible=0.9, blur_noise=False)
+    composite = composite_on(scene, geometry, ASSETS, 6, np.random.default_rng(5), renderer, params=strict)
     assert all(a.visib_fract >= 0.9 for a in composite.annotations)
-    no_overlap = CompositeParams(max_overlap=0.0, rejection_budget=5, sensor=None)
-    crowded = make_composite(
+    no_overlap = CompositeParams(max_overlap=0.0, rejection_budget=5, blur_noise=False)
+    crowded = composite_on(
         scene, geometry, ASSETS, 40, np.random.default_rng(5), renderer, params=no_overlap
     )
     assert len(crowded.placements) < 40
@@ -165,7 +166,7 @@ def one_at_a_time(scene, geometry, count: int, seed: int, renderer, params: Comp
             if placement is None
             else render_objects(scene.intrinsics, [placement], renderer, lighting)[0]
         )
-        if candidate is not None and _rejection([*accepted, candidate], prepared.occlusion, params) is None:
+        if candidate is not None and rejection([*accepted, candidate], prepared.occlusion, params) is None:
             accepted.append(candidate)
         else:
             rejected += 1
@@ -177,11 +178,11 @@ def test_batched_candidates_give_what_trying_them_one_by_one_gives(renderer, see
     """Strict rules (99% visible, no overlap at all) reject many candidates, so the batched loop
     has to drop speculative placements and rewind the random generator many times."""
     scene, geometry = scene_and_geometry("demo_kitchen_0001")
-    params = CompositeParams(min_visib_fract=0.99, max_overlap=0.0)
+    params = CompositeParams(min_visible=0.99, max_overlap=0.0)
     expected, refusals, rejected = one_at_a_time(scene, geometry, 14, seed, renderer, params)
     assert rejected >= 5
     rng = np.random.default_rng(seed)
-    composite = make_composite(scene, geometry, ASSETS, 14, rng, renderer, params=params)
+    composite = composite_on(scene, geometry, ASSETS, 14, rng, renderer, params=params)
     assert [p.asset.name for p in composite.placements] == [p.asset.name for p in expected]
     for got, want in zip(composite.placements, expected, strict=True):
         assert np.array_equal(got.pose, want.pose)

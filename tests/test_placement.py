@@ -12,7 +12,7 @@ import shapely
 from scene3d.geometry import analyse_scene
 from scene3d.library import cereal_box, soda_can
 from scene3d.objects import ObjectAsset, sprite_asset
-from scene3d.pipeline import CompositeParams, make_composite
+from scene3d.pipeline import CompositeParams
 from scene3d.placement import (
     CELL_REACH_M,
     SUPPORT_CELL_M,
@@ -27,6 +27,7 @@ from scene3d.scene import Scene
 from scene3d.synth.raycast import box, raycast
 
 from scenes import NYU, camera_pose
+from tests_support import composite_on
 
 WORLD_FROM_CAMERA = camera_pose((0.0, -0.3, 1.4), 35.0)
 TABLE = box((-0.6, 1.0, 0.0), (0.5, 1.8, 0.75))
@@ -135,8 +136,8 @@ def test_a_full_table_runs_out_of_free_spots() -> None:
 @pytest.mark.slow
 def test_a_full_table_reports_its_shortfall(renderer) -> None:
     scene = room_with_crate()
-    params = CompositeParams(placement=PlacementParams(positions="pixels"), sensor=None)
-    composite = make_composite(
+    params = CompositeParams(placement=PlacementParams(positions="pixels"), blur_noise=False)
+    composite = composite_on(
         scene, analyse_scene(scene), [soda_can()], 400, np.random.default_rng(2), renderer, params=params
     )
     assert 20 < len(composite.placements) < 400
@@ -149,10 +150,10 @@ def test_a_full_table_reports_its_shortfall(renderer) -> None:
 def test_nothing_to_place_on(renderer) -> None:
     scene = room_with_crate()
     geometry = replace(analyse_scene(scene), targets=())
-    composite = make_composite(scene, geometry, [soda_can()], 3, np.random.default_rng(0), renderer)
+    composite = composite_on(scene, geometry, [soda_can()], 3, np.random.default_rng(0), renderer)
     assert composite.shortfall_reason == "no support surface" and composite.placements == ()
     assert (
-        make_composite(scene, geometry, [soda_can()], 0, np.random.default_rng(0), renderer).shortfall_reason
+        composite_on(scene, geometry, [soda_can()], 0, np.random.default_rng(0), renderer).shortfall_reason
         is None
     )
 
@@ -203,7 +204,7 @@ def test_resting_poses_lie_on_z0_centred() -> None:
 def test_upright_probability(upright: float, expect_upright: bool) -> None:
     scene = room_with_crate()
     geometry = analyse_scene(scene)
-    params = PlacementParams(upright_probability=upright)
+    params = PlacementParams(upright=upright)
     placements, _ = place(scene, [cereal_box(1)], 6, 3, params)
     assert placements
     for placement in placements:

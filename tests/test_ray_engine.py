@@ -17,7 +17,7 @@ JOB = JobConfig(
     scenes=("demo_kitchen_0001", "demo_office_0001"),
     assets=("soda_can", "mug", "bottle"),
     images=6,
-    objects_per_image=3,
+    per_image=3,
     seed=13,
     formats=("coco", "yolo", "bop"),
 )

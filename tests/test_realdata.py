@@ -13,10 +13,11 @@ from scene3d.compose import OcclusionParams
 from scene3d.geometry import analyse_scene, scene_points
 from scene3d.io.folder import load_scene_folder
 from scene3d.library import mug, soda_can
-from scene3d.pipeline import CompositeParams, make_composite
+from scene3d.pipeline import CompositeParams
 from scene3d.placement import PlacementParams
 
 from conftest import tabletop_scene
+from tests_support import composite_on
 
 
 @pytest.mark.slow
@@ -36,8 +37,8 @@ def test_cans_rest_on_the_real_table(realdata, renderer, positions: str) -> None
     for surface in on_table:
         table_plane_pixels |= surface.mask
     # standing cans: a lying can's origin (its base centre) is a radius above the table
-    params = CompositeParams(placement=PlacementParams(positions=positions, upright_probability=1.0))
-    composite = make_composite(
+    params = CompositeParams(placement=PlacementParams(positions=positions, upright=1.0))
+    composite = composite_on(
         scene, geometry, [soda_can(0)], 6, np.random.default_rng(3), renderer, params=params
     )
     assert len(composite.placements) == 6
@@ -80,7 +81,7 @@ def test_cans_on_the_real_table_stand_behind_its_clutter(realdata, renderer) -> 
     geometry = analyse_scene(scene)
     hidden_by_scene = []
     for seed in range(4):
-        composite = make_composite(
+        composite = composite_on(
             scene, geometry, [soda_can(0), mug(1)], 6, np.random.default_rng(seed), renderer
         )
         hidden_by_scene += [a for a in composite.annotations if a.truncation == 0 and a.visib_fract < 0.9]
@@ -136,7 +137,7 @@ def test_the_glossy_dining_table_with_raw_depth_is_one_surface_and_carries_the_o
     assert table.area_m2 > 2.0  # one surface (NYU's inpainted depth gives about 3 m^2), not fragments
     for u, v in [(310, 180), (350, 150), (370, 170)]:  # the bare table top, by eye
         assert table.mask[v, u], f"table pixel ({u}, {v}) not in the table surface"
-    composite = make_composite(scene, geometry, [soda_can(0), mug(0)], 5, np.random.default_rng(1), renderer)
+    composite = composite_on(scene, geometry, [soda_can(0), mug(0)], 5, np.random.default_rng(1), renderer)
     assert len(composite.placements) == 5
     for placement in composite.placements:
         assert geometry.targets[placement.surface_index].height_above_floor_m == pytest.approx(0.77, abs=0.02)

@@ -20,7 +20,7 @@ from scene3d.io import analyses, cache, catalog
 from scene3d.io.analyses import analysed_scene, prepared_scene
 from scene3d.io.cache import cached_record, decode_record, encode_record, record_digest
 from scene3d.io.files import json_bytes
-from scene3d.pipeline import CompositeParams, make_composite, prepare_scene
+from scene3d.pipeline import CompositeParams, Compositor, prepare_scene
 from scene3d.scene import Scene
 from scene3d.writers.dataset import DatasetSpec, encode_image
 
@@ -141,9 +141,7 @@ def test_a_cached_analysis_and_preparation_make_the_same_composite(
         geometry = analysed_scene(kitchen)
         preparation = prepared_scene(kitchen, geometry, params)
         assert preparation.space.surfaces is geometry.targets
-        composite = make_composite(
-            kitchen, geometry, assets, 4, np.random.default_rng(5), renderer, None, params, preparation
-        )
+        composite = Compositor(renderer, params).make(preparation, assets, 4, np.random.default_rng(5))
         made.append(
             (encode_record(geometry), encode_record(preparation), encode_image(0, composite, [0, 5], spec))
         )
@@ -287,7 +285,7 @@ def _tampered_preparation(prepared, how: str):
         )
         return dataclasses.replace(prepared, occlusion=occlusion)
     elif how == "no sensor profile":
-        return dataclasses.replace(prepared, sensor=None)
+        return dataclasses.replace(prepared, blur_noise=False)
     return dataclasses.replace(prepared, space=space)
 
 

@@ -11,7 +11,7 @@ import pytest
 
 from scene3d.geometry import analyse_scene
 from scene3d.io.catalog import load_objects, load_scene
-from scene3d.pipeline import CompositeParams, make_composite
+from scene3d.pipeline import CompositeParams
 from scene3d.sensor import (
     DepthSensor,
     depth_noise_sigma_m,
@@ -21,7 +21,7 @@ from scene3d.sensor import (
 )
 
 from scenes import NYU
-from tests_support import run_cli
+from tests_support import composite_on, run_cli
 
 
 def tilted_plane(noise_scale: float, quantum_m: float, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -84,7 +84,7 @@ def test_sensor_depth_leaves_colour_and_annotations_exact(renderer) -> None:
     geometry = analyse_scene(scene)
     assets = load_objects(["soda_can", "mug", "bottle"])
     made = {
-        flag: make_composite(
+        flag: composite_on(
             scene,
             geometry,
             assets,

@@ -24,9 +24,10 @@ from scene3d.io.sequences import (
 )
 from scene3d.io.tum import PRIMESENSE_DEFAULT
 from scene3d.jobs.sequence import SequenceConfig, pose_errors, run_sequence
-from scene3d.pipeline import CompositeParams
+from scene3d.pipeline import CompositeParams, Compositor
 from scene3d.sequence import (
     FrameInMemory,
+    PreparedSequence,
     Sequence,
     WorldObject,
     analyse_sequence,
@@ -111,8 +112,9 @@ def test_a_synthetic_walk_keeps_world_poses_tracks_and_ray_cast_masks(kitchen_vi
         raycaster = build_raycaster(parts)
         hidden_seen = []
         for index in range(len(frames)):
+            video = PreparedSequence(sequence, world, objects, look)
             composite, residuals = frame_composite(
-                sequence, index, world, objects, look, renderer, np.random.default_rng(index), params
+                video, index, Compositor(renderer, params), np.random.default_rng(index)
             )
             directions = HALF_NYU.pixel_rays().reshape(-1, 3) @ poses[index][:3, :3].T
             first = cast(raycaster, poses[index][:3, 3], directions).part.reshape(240, 320) - len(room)

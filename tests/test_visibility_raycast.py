@@ -17,11 +17,12 @@ import pytest
 from scene3d.camera import Intrinsics
 from scene3d.geometry import analyse_scene
 from scene3d.library import bottle, cereal_box, mug, soda_can
-from scene3d.pipeline import CompositeParams, make_composite
+from scene3d.pipeline import CompositeParams
 from scene3d.scene import Scene
 from scene3d.synth.raycast import box, raycast
 
 from scenes import NYU, camera_pose
+from tests_support import composite_on
 
 pytestmark = pytest.mark.slow  # every test here takes seconds (see docs/testing.md)
 
@@ -75,11 +76,11 @@ def test_visibility_and_boxes_match_a_ray_cast_over_seeds(renderer) -> None:
     down = np.linalg.inv(WORLD_FROM_CAMERA)[:3, :3] @ np.array([0.0, 0.0, -1.0])
     scene = Scene("raycast_room", np.full((480, 640, 3), 128, np.uint8), hits.depth_m, NYU, gravity=down)
     geometry = analyse_scene(scene)
-    params = CompositeParams(sensor=None)
+    params = CompositeParams(blur_noise=False)
     truncated = occluded = 0
     for seed in range(6):
         rng = np.random.default_rng(seed)
-        composite = make_composite(scene, geometry, ASSETS, 6, rng, renderer, params=params)
+        composite = composite_on(scene, geometry, ASSETS, 6, rng, renderer, params=params)
         placed = []
         for placement in composite.placements:
             mesh = placement.asset.mesh.copy()

@@ -16,11 +16,22 @@ import numpy as np
 
 from scene3d.camera import NYU_INTRINSICS
 from scene3d.cli import main
+from scene3d.composite import Composite
+from scene3d.pipeline import CompositeParams, Compositor
 
 NYU = NYU_INTRINSICS
 
 UPRIGHT_IN_OPENCV = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 """Rotation standing an object (z up) upright in a level OpenCV camera frame (y down)."""
+
+
+def composite_on(
+    scene, geometry, assets: list, count: int, rng: np.random.Generator, renderer, params=CompositeParams()
+) -> Composite:
+    """One composite of ``count`` objects drawn from ``assets`` on a scene analysed as ``geometry``
+    (the scene prepared afresh, uncached)."""
+    compositor = Compositor(renderer, params)
+    return compositor.make(compositor.prepare(scene, geometry), assets, count, rng)
 
 
 def upright_at(base_m: tuple[float, float, float]) -> np.ndarray:
