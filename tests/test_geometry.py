@@ -11,12 +11,11 @@ from scene3d.geometry import (
     analyse_scene,
     estimate_gravity,
     extract_planes,
-    pixel_normals,
     placement_surfaces,
     scene_cloud,
-    scene_points,
     support_surfaces,
 )
+from scene3d.point_cloud import pixel_normals, scene_points
 
 from scenes import room_frame
 

@@ -10,11 +10,12 @@ import numpy as np
 import pytest
 
 from scene3d.compose import OcclusionParams
-from scene3d.geometry import analyse_scene, scene_points
+from scene3d.geometry import analyse_scene
 from scene3d.io.folder import load_scene_folder
 from scene3d.library import mug, soda_can
 from scene3d.pipeline import CompositeParams, make_composite
 from scene3d.placement import PlacementParams
+from scene3d.point_cloud import scene_points
 
 from conftest import tabletop_scene
 
