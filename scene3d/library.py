@@ -14,346 +14,38 @@ from typing import Literal
 
 import cv2
 import numpy as np
-import trimesh
-from PIL import Image
 
-from scene3d.io.cache import cache_key, cached_arrays
+from scene3d.library_drawing import (
+    INK,
+    RGB,
+    WHITE,
+    add_grain,
+    canvas,
+    mix_colours,
+    put_text,
+    starburst,
+    sunburst,
+    text_lines,
+)
+from scene3d.library_meshes import (
+    RevolveProfile,
+    atlas_box,
+    box_net_px,
+    elliptical_arc,
+    half_round_rim,
+    into_rect,
+    profile_v,
+    revolve,
+    revolve_surface,
+    revolve_wrapped,
+    stack_atlas,
+    sweep_tube,
+    textured_mesh,
+)
 from scene3d.objects import ObjectAsset
 
-RGB = tuple[int, int, int]
-WHITE: RGB = (255, 255, 255)
-INK: RGB = (28, 28, 34)
 UNGLAZED: RGB = (200, 184, 160)
 """Bare fired clay, for the unglazed feet of ceramics."""
-
-# --------------------------------------------------------------------------- geometry
-
-
-def _grid_faces(rows: int, cols: int) -> np.ndarray:
-    """Two triangles per cell of a row-major (rows, cols) vertex grid, shape (2 (rows-1) (cols-1), 3).
-
-    Triangles wind counter-clockwise seen from the side that (d column) x (d row) points to.
-    """
-    index = np.arange(rows * cols).reshape(rows, cols)
-    a, b = index[:-1, :-1].ravel(), index[:-1, 1:].ravel()
-    c, d = index[1:, :-1].ravel(), index[1:, 1:].ravel()
-    return np.concatenate([np.stack([a, b, d], axis=1), np.stack([a, d, c], axis=1)])
-
-
-def _profile_v(profile_rz_m: np.ndarray) -> np.ndarray:
-    """Arc-length fraction along a (N, 2) polyline at each of its points, shape (N,): 0 first, 1 last."""
-    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(profile_rz_m, axis=0), axis=1))])
-    return arc / arc[-1]
-
-
-def _revolve_surface(profile_rz_m: np.ndarray, segments: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Vertices (N, 3), faces (F, 3) and UVs (N, 2) of :func:`revolve`, degenerate faces included."""
-    profile = np.asarray(profile_rz_m, dtype=np.float64)
-    v = _profile_v(profile)
-    theta = np.linspace(0.0, 2.0 * np.pi, segments + 1)
-    radius, height = profile[:, 0], profile[:, 1]
-    rows, cols = len(profile), segments + 1
-    vertices = np.stack(
-        [
-            np.outer(radius, np.cos(theta)).ravel(),
-            np.outer(radius, np.sin(theta)).ravel(),
-            np.repeat(height, cols),
-        ],
-        axis=1,
-    )
-    uv = np.stack([np.tile(theta / (2.0 * np.pi), rows), np.repeat(v, cols)], axis=1)
-    return vertices, _grid_faces(rows, cols), uv
-
-
-def _textured_mesh(
-    vertices: np.ndarray, faces: np.ndarray, uv: np.ndarray, texture_rgb: np.ndarray
-) -> trimesh.Trimesh:
-    """A mesh with one base-colour texture (white factor: pyrender would dim it), zero-area faces dropped.
-
-    ``vertices`` (N, 3) metres, ``faces`` (F, 3), ``uv`` (N, 2) with v = 0 at the image's last row.
-    """
-    material = trimesh.visual.material.PBRMaterial(
-        baseColorTexture=Image.fromarray(texture_rgb),
-        baseColorFactor=[255, 255, 255, 255],
-        metallicFactor=0.0,
-        roughnessFactor=0.6,
-    )
-    mesh = trimesh.Trimesh(vertices, faces, process=False)
-    mesh.update_faces(mesh.area_faces > 1e-12)
-    mesh.visual = trimesh.visual.TextureVisuals(uv=uv, material=material)
-    return mesh
-
-
-def revolve(profile_rz_m: np.ndarray, texture_rgb: np.ndarray, segments: int = 64) -> trimesh.Trimesh:
-    """A textured solid of revolution about the z axis.
-
-    ``profile_rz_m`` (N, 2) lists (radius, z) from the bottom centre (radius 0) to the
-    top centre (radius 0). The texture's u runs once around, counter-clockwise seen
-    from above, so the image reads left to right from outside (a seam column is
-    duplicated); v runs along the profile's arc
-    length, bottom (v = 0, the image's last row) to top (v = 1, its first row).
-    A profile that turns back down (over a rim, down an inner wall to an inner floor)
-    makes a hollow vessel whose inner faces face the cavity.
-    """
-    return _textured_mesh(*_revolve_surface(profile_rz_m, segments), texture_rgb)
-
-
-@dataclass(frozen=True, eq=False)
-class _Profile:
-    """A revolve profile made of named parts.
-
-    Attributes:
-        points: (N, 2) (radius, z) in metres, bottom centre to top centre (see :func:`revolve`).
-        spans: each part's (start, end) arc-length fraction v; parts tile [0, 1] in order.
-    """
-
-    points: np.ndarray
-    spans: dict[str, tuple[float, float]]
-
-    @classmethod
-    def join(cls, parts: dict[str, list[tuple[float, float]] | np.ndarray]) -> _Profile:
-        """Concatenate named runs of (radius, z) points; a part spans from the previous part's last point."""
-        runs = [np.asarray(points, dtype=np.float64).reshape(-1, 2) for points in parts.values()]
-        points = np.concatenate(runs)
-        v = _profile_v(points)
-        ends = np.cumsum([len(run) for run in runs]) - 1
-        starts = np.concatenate([[0], ends[:-1]])
-        spans = {name: (float(v[s]), float(v[e])) for name, s, e in zip(parts, starts, ends, strict=True)}
-        return cls(points, spans)
-
-    def wrap_shape(self, radius_m: float, width_px: int) -> tuple[int, int]:
-        """(height, width) px of a wrap texture whose pixels are square on the surface at ``radius_m``."""
-        length = np.linalg.norm(np.diff(self.points, axis=0), axis=1).sum()
-        return round(width_px * length / (2.0 * np.pi * radius_m)), width_px
-
-    def rows(self, part: str, height_px: int) -> tuple[int, int]:
-        """Image rows [top, bottom) that part ``part`` covers in a wrap texture ``height_px`` tall."""
-        v0, v1 = self.spans[part]
-        return round((1.0 - v1) * height_px), round((1.0 - v0) * height_px)
-
-
-def _arc(
-    centre_rz: tuple[float, float], radii_rz: tuple[float, float], degrees: tuple[float, float], steps: int
-) -> np.ndarray:
-    """(steps, 2) points centre + radii * (cos t, sin t) for t stepping from ``degrees[0]`` (excluded)
-    to ``degrees[1]`` (included): an elliptical arc continuing a profile from its start point."""
-    t = np.radians(np.linspace(degrees[0], degrees[1], steps + 1)[1:])
-    return np.stack([centre_rz[0] + radii_rz[0] * np.cos(t), centre_rz[1] + radii_rz[1] * np.sin(t)], axis=1)
-
-
-def _rim(outer_r_m: float, inner_r_m: float, top_z_m: float, steps: int = 8) -> np.ndarray:
-    """(steps, 2) half-round rim from the outer wall's top (outer_r, top - t/2), excluded, over the top
-    (z = top_z) to the inner wall's top (inner_r, top - t/2), for wall thickness t = outer_r - inner_r."""
-    half = (outer_r_m - inner_r_m) / 2.0
-    return _arc((inner_r_m + half, top_z_m - half), (half, half), (0.0, 180.0), steps)
-
-
-def _sweep_tube(
-    path_m: np.ndarray, half_axes_m: tuple[float, float], across: np.ndarray, sides: int
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """An open tube of elliptical section swept along a planar path, outward-facing.
-
-    ``path_m`` (N, 3) is the centreline, in a plane perpendicular to the unit vector
-    ``across``; the section's half-axes are ``half_axes_m`` = (in the plane, along
-    ``across``). Returns vertices (N (sides + 1), 3), faces and UVs (u around the
-    section, v along the path, both in [0, 1]). The ends are left open.
-    """
-    tangent = np.gradient(path_m, axis=0)
-    tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
-    normal = np.cross(across, tangent)
-    phi = np.linspace(0.0, 2.0 * np.pi, sides + 1)
-    offsets = (
-        half_axes_m[0] * np.cos(phi)[None, :, None] * normal[:, None, :]
-        + half_axes_m[1] * np.sin(phi)[None, :, None] * np.asarray(across)[None, None, :]
-    )
-    vertices = (path_m[:, None, :] + offsets).reshape(-1, 3)
-    rows, cols = len(path_m), sides + 1
-    uv = np.stack([np.tile(phi / (2.0 * np.pi), rows), np.repeat(np.linspace(0.0, 1.0, rows), cols)], axis=1)
-    return vertices, _grid_faces(rows, cols), uv
-
-
-def box_net_px(size_m: tuple[float, float, float], px_per_m: float) -> dict[str, tuple[int, int, int, int]]:
-    """Pixel rectangles (x0, y0, x1, y1) of a box's faces in its cross-shaped net texture.
-
-    ``size_m`` = (width, depth, height) along x, y, z. The middle band holds the left
-    (-x), front (-y), right (+x) and back (+y) faces side by side, each upright as seen
-    from outside; the top (+z) sits above the front and the bottom (-z) below it, so
-    neighbouring rectangles share the box's edges. The net is (2 d + h) x (2 w + 2 d) px.
-    """
-    w, d, h = (round(side * px_per_m) for side in size_m)
-    return {
-        "top": (d, 0, d + w, d),
-        "left": (0, d, d, d + h),
-        "front": (d, d, d + w, d + h),
-        "right": (d + w, d, 2 * d + w, d + h),
-        "back": (2 * d + w, d, 2 * d + 2 * w, d + h),
-        "bottom": (d, d + h, d + w, 2 * d + h),
-    }
-
-
-def _box_face_frames(size_m: tuple[float, float, float]) -> dict[str, tuple[tuple[float, ...], ...]]:
-    """Each face of a (w, d, h) box on z = 0 as (origin, u edge, v edge) in metres: its image's bottom-left
-    corner and the edges along the image's rows and columns; u edge x v edge points outward."""
-    w, d, h = size_m
-    x, y = w / 2.0, d / 2.0
-    return {
-        "top": ((-x, -y, h), (w, 0.0, 0.0), (0.0, d, 0.0)),
-        "left": ((-x, y, 0.0), (0.0, -d, 0.0), (0.0, 0.0, h)),
-        "front": ((-x, -y, 0.0), (w, 0.0, 0.0), (0.0, 0.0, h)),
-        "right": ((x, -y, 0.0), (0.0, d, 0.0), (0.0, 0.0, h)),
-        "back": ((x, y, 0.0), (-w, 0.0, 0.0), (0.0, 0.0, h)),
-        "bottom": ((-x, y, 0.0), (w, 0.0, 0.0), (0.0, -d, 0.0)),
-    }
-
-
-def atlas_box(
-    size_m: tuple[float, float, float], texture_rgb: np.ndarray, px_per_m: float
-) -> trimesh.Trimesh:
-    """A box (w, d, h along x, y, z, metres; base on z = 0, centred) textured from a net atlas.
-
-    ``texture_rgb`` is laid out as :func:`box_net_px` (size_m, px_per_m) says. Each face
-    has its own four vertices (24 in all), so the UV seams between faces are exact.
-    """
-    height, width = texture_rgb.shape[:2]
-    net = box_net_px(size_m, px_per_m)
-    vertices, uv, faces = [], [], []
-    for index, (face, frame) in enumerate(_box_face_frames(size_m).items()):
-        origin, u_edge, v_edge = (np.asarray(vector) for vector in frame)
-        vertices += [origin, origin + u_edge, origin + u_edge + v_edge, origin + v_edge]
-        x0, y0, x1, y1 = net[face]
-        u0, u1, v0, v1 = x0 / width, x1 / width, 1.0 - y1 / height, 1.0 - y0 / height
-        uv += [(u0, v0), (u1, v0), (u1, v1), (u0, v1)]
-        first = 4 * index
-        faces += [(first, first + 1, first + 2), (first, first + 2, first + 3)]
-    return _textured_mesh(np.array(vertices), np.array(faces), np.array(uv), texture_rgb)
-
-
-def _stack_atlas(
-    images: list[np.ndarray], pad_px: int = 32
-) -> tuple[np.ndarray, list[tuple[float, float, float, float]]]:
-    """Stack equally wide RGB images top to bottom into one atlas; returns it and each image's UV
-    rectangle (u0, v0, u1, v1) in it (v = 0 at the atlas's last row).
-
-    Each image is padded above and below with ``pad_px`` copies of its edge rows: near a
-    revolve's axis, u changes fast, so the GPU samples coarse mipmap levels there, which
-    would otherwise mix in the neighbouring image (or, wrapping, the atlas's far edge).
-    """
-    padded = [np.pad(image, ((pad_px, pad_px), (0, 0), (0, 0)), mode="edge") for image in images]
-    atlas = np.concatenate(padded)
-    bottoms = len(atlas) - np.cumsum([len(image) for image in padded]) + pad_px
-    return atlas, [
-        (0.0, bottom / len(atlas), 1.0, (bottom + len(image)) / len(atlas))
-        for bottom, image in zip(bottoms, images, strict=True)
-    ]
-
-
-def _revolve_wrapped(profile_rz_m: np.ndarray, wrap_rgb: np.ndarray, segments: int) -> trimesh.Trimesh:
-    """:func:`revolve` with its texture ``wrap_rgb`` padded against mipmap bleeding (see _stack_atlas)."""
-    atlas, (rect,) = _stack_atlas([wrap_rgb])
-    vertices, faces, uv = _revolve_surface(profile_rz_m, segments)
-    return _textured_mesh(vertices, faces, _into_rect(uv, rect), atlas)
-
-
-def _into_rect(uv: np.ndarray, rect: tuple[float, float, float, float]) -> np.ndarray:
-    """UVs (N, 2) in [0, 1] mapped into the atlas rectangle ``rect`` = (u0, v0, u1, v1)."""
-    u0, v0, u1, v1 = rect
-    return np.asarray(uv) * [u1 - u0, v1 - v0] + [u0, v0]
-
-
-# --------------------------------------------------------------------------- drawing
-
-
-def _mix(a: RGB, b: RGB, t: float) -> RGB:
-    """The colour a fraction ``t`` of the way from ``a`` to ``b``."""
-    return tuple(round(x + (y - x) * t) for x, y in zip(a, b, strict=True))
-
-
-def _canvas(height_px: int, width_px: int, colour: RGB) -> np.ndarray:
-    """An RGB uint8 (height, width, 3) image filled with ``colour``."""
-    return np.full((height_px, width_px, 3), colour, dtype=np.uint8)
-
-
-def _grain(image: np.ndarray, seed: int, sigma: float) -> np.ndarray:
-    """``image`` (H, W, 3) uint8 with Gaussian per-pixel luminance noise of ``sigma`` levels drawn
-    by ``numpy.random.default_rng(seed)``. Kept in the cache (scene3d.io.cache, by the image's
-    bytes, the seed, sigma and numpy's version): drawing a million normals per texture was most
-    of the time the library objects took to make."""
-
-    def grained() -> dict[str, np.ndarray]:
-        noisy = image.astype(np.float64)
-        noisy += np.random.default_rng(seed).normal(0.0, sigma, image.shape[:2])[..., None]
-        return {"texture": np.clip(noisy, 0, 255, out=noisy).astype(np.uint8)}
-
-    key = cache_key(
-        "grain",
-        np.ascontiguousarray(image).tobytes(),
-        str(image.shape),
-        str(seed),
-        repr(sigma),
-        np.__version__,
-    )
-    found = cached_arrays(
-        "textures",
-        key,
-        ("texture",),
-        grained,
-        lambda arrays: arrays["texture"].shape == image.shape and arrays["texture"].dtype == np.uint8,
-    )
-    return found["texture"]
-
-
-def _put_text(
-    image: np.ndarray,
-    text: str,
-    centre_px: tuple[float, float],
-    box_px: tuple[float, float],
-    colour: RGB,
-    outline: RGB | None = None,
-    weight: float = 2.0,
-) -> None:
-    """Draw ``text`` centred on ``centre_px`` (x, y), as large as fits ``box_px`` (width, height).
-
-    ``weight`` is the stroke thickness per unit of font scale; ``outline`` draws a border.
-    """
-    font = cv2.FONT_HERSHEY_DUPLEX
-    (width, height), _ = cv2.getTextSize(text, font, 1.0, 1)
-    scale = min(box_px[0] / width, box_px[1] / height)
-    thickness = max(1, round(weight * scale))
-    origin = (round(centre_px[0] - scale * width / 2), round(centre_px[1] + scale * height / 2))
-    if outline is not None:
-        cv2.putText(image, text, origin, font, scale, outline, thickness + max(2, thickness), cv2.LINE_AA)
-    cv2.putText(image, text, origin, font, scale, colour, thickness, cv2.LINE_AA)
-
-
-def _text_lines(image: np.ndarray, lines: list[str], box_px: tuple[int, int, int, int], colour: RGB) -> None:
-    """Left-aligned small print: ``lines`` spread down the rectangle ``box_px`` = (x0, y0, x1, y1)."""
-    x0, y0, x1, y1 = box_px
-    pitch = (y1 - y0) / len(lines)
-    widest = max(cv2.getTextSize(line, cv2.FONT_HERSHEY_SIMPLEX, 1.0, 1)[0][0] for line in lines)
-    scale = min(0.6 * pitch / 22.0, (x1 - x0) / widest)
-    for row, line in enumerate(lines):
-        origin = (x0, round(y0 + (row + 0.75) * pitch))
-        cv2.putText(image, line, origin, cv2.FONT_HERSHEY_SIMPLEX, scale, colour, 1, cv2.LINE_AA)
-
-
-def _star(image: np.ndarray, centre_px: tuple[float, float], radius_px: float, colour: RGB) -> None:
-    """A filled 14-point starburst."""
-    angle = np.linspace(0.0, 2.0 * np.pi, 28, endpoint=False)
-    radius = np.where(np.arange(28) % 2 == 0, radius_px, 0.78 * radius_px)
-    points = np.stack([centre_px[0] + radius * np.cos(angle), centre_px[1] + radius * np.sin(angle)], axis=1)
-    cv2.fillPoly(image, [np.round(points).astype(np.int32)], colour, cv2.LINE_AA)
-
-
-def _sunburst(image: np.ndarray, centre_px: tuple[float, float], colour: RGB, rays: int = 16) -> None:
-    """Alternate wedges of ``colour`` radiating from ``centre_px`` to beyond the image's edges."""
-    reach = 2.0 * max(image.shape[:2])
-    edges = np.linspace(0.0, 2.0 * np.pi, 2 * rays + 1)
-    for start, stop in zip(edges[:-1:2], edges[1::2], strict=True):
-        points = [centre_px] + [
-            (centre_px[0] + reach * np.cos(a), centre_px[1] + reach * np.sin(a)) for a in (start, stop)
-        ]
-        cv2.fillPoly(image, [np.round(points).astype(np.int32)], colour, cv2.LINE_AA)
-
 
 # --------------------------------------------------------------------------- soda can
 
@@ -422,7 +114,7 @@ def soda_can_texture(variant: int = 0, size_px: int = 512) -> np.ndarray:
 
 def _profile_arc_fractions() -> tuple[float, float]:
     """Arc-length fractions (v) where the can's straight wall starts and ends."""
-    v = _profile_v(_soda_can_profile())
+    v = profile_v(_soda_can_profile())
     return float(v[4]), float(v[5])
 
 
@@ -468,7 +160,7 @@ def _cereal_pieces(
     heap = rng.uniform(0.0, 1.0, 60) * (1.0 - spread**2)
     xs = cx + spread * half_width_px
     ys = cy + 0.12 * half_width_px - heap * 0.55 * half_width_px
-    edge = _mix(scheme.piece, INK, 0.45)
+    edge = mix_colours(scheme.piece, INK, 0.45)
     for x, y in sorted(zip(xs, ys, strict=True), key=lambda point: point[1]):
         centre = (round(x), round(y))
         angle = float(rng.uniform(0.0, 180.0))
@@ -483,7 +175,9 @@ def _cereal_pieces(
             cv2.circle(image, centre, round(0.8 * size), scheme.piece, -1, cv2.LINE_AA)
             cv2.circle(image, centre, round(0.8 * size), edge, 2, cv2.LINE_AA)
             highlight = (round(x - 0.3 * size), round(y - 0.3 * size))
-            cv2.circle(image, highlight, round(0.2 * size), _mix(scheme.piece, WHITE, 0.5), -1, cv2.LINE_AA)
+            cv2.circle(
+                image, highlight, round(0.2 * size), mix_colours(scheme.piece, WHITE, 0.5), -1, cv2.LINE_AA
+            )
 
 
 def _cereal_bowl(
@@ -506,28 +200,26 @@ def _cereal_bowl(
 def _cereal_front(scheme: _CerealScheme, width_px: int, height_px: int) -> np.ndarray:
     """The front panel (RGB, height x width): brand band, product name, starburst, bowl of cereal."""
     w, h = width_px, height_px
-    image = _canvas(h, w, scheme.base)
-    _sunburst(image, (w / 2, 0.68 * h), _mix(scheme.base, WHITE, 0.15))
+    image = canvas(h, w, scheme.base)
+    sunburst(image, (w / 2, 0.68 * h), mix_colours(scheme.base, WHITE, 0.15))
     cv2.rectangle(image, (0, 0), (w, round(0.1 * h)), WHITE, -1)
-    _put_text(image, "SCENE3D", (w / 2, 0.05 * h), (0.6 * w, 0.055 * h), scheme.base)
+    put_text(image, "SCENE3D", (w / 2, 0.05 * h), (0.6 * w, 0.055 * h), scheme.base)
     for row, line in enumerate(scheme.name):
-        _put_text(
-            image, line, (w / 2, (0.18 + 0.12 * row) * h), (0.88 * w, 0.09 * h), scheme.accent, INK, 2.6
-        )
+        put_text(image, line, (w / 2, (0.18 + 0.12 * row) * h), (0.88 * w, 0.09 * h), scheme.accent, INK, 2.6)
     _cereal_bowl(image, (round(w / 2), round(0.68 * h)), round(0.36 * w), scheme)
-    _star(image, (0.8 * w, 0.45 * h), 0.11 * w, (255, 230, 0))
-    _put_text(image, "NEW!", (0.8 * w, 0.45 * h), (0.14 * w, 0.05 * h), (220, 20, 20))
-    cv2.rectangle(image, (0, round(0.93 * h)), (w, h), _mix(scheme.base, INK, 0.4), -1)
-    _put_text(image, "NET WT 12 OZ (340 g)", (w / 2, 0.965 * h), (0.7 * w, 0.03 * h), WHITE, weight=1.2)
+    starburst(image, (0.8 * w, 0.45 * h), 0.11 * w, (255, 230, 0))
+    put_text(image, "NEW!", (0.8 * w, 0.45 * h), (0.14 * w, 0.05 * h), (220, 20, 20))
+    cv2.rectangle(image, (0, round(0.93 * h)), (w, h), mix_colours(scheme.base, INK, 0.4), -1)
+    put_text(image, "NET WT 12 OZ (340 g)", (w / 2, 0.965 * h), (0.7 * w, 0.03 * h), WHITE, weight=1.2)
     return image
 
 
 def _cereal_back(scheme: _CerealScheme, width_px: int, height_px: int, seed: int) -> np.ndarray:
     """The back panel (RGB, height x width): a game heading, a maze and small print."""
     w, h = width_px, height_px
-    image = _canvas(h, w, _mix(scheme.base, WHITE, 0.8))
+    image = canvas(h, w, mix_colours(scheme.base, WHITE, 0.8))
     cv2.rectangle(image, (0, 0), (w, round(0.14 * h)), scheme.base, -1)
-    _put_text(image, "MAZE TIME!", (w / 2, 0.07 * h), (0.8 * w, 0.08 * h), scheme.accent, INK, 2.4)
+    put_text(image, "MAZE TIME!", (w / 2, 0.07 * h), (0.8 * w, 0.08 * h), scheme.accent, INK, 2.4)
     rng = np.random.default_rng(seed)
     cells, x0, y0 = 9, round(0.1 * w), round(0.2 * h)
     pitch = round(0.8 * w / cells)
@@ -547,18 +239,18 @@ def _cereal_back(scheme: _CerealScheme, width_px: int, height_px: int, seed: int
         "Collect all 6 boxes.",
         "SCENE3D FOODS",
     ]
-    _text_lines(image, lines, print_box, INK)
+    text_lines(image, lines, print_box, INK)
     return image
 
 
 def _nutrition_panel(width_px: int, height_px: int, colour: RGB) -> np.ndarray:
     """A side panel (RGB, height x width) with a white nutrition facts table."""
     w, h = width_px, height_px
-    image = _canvas(h, w, colour)
+    image = canvas(h, w, colour)
     x0, y0, x1, y1 = round(0.08 * w), round(0.05 * h), round(0.92 * w), round(0.6 * h)
     cv2.rectangle(image, (x0, y0), (x1, y1), WHITE, -1)
     cv2.rectangle(image, (x0, y0), (x1, y1), INK, 2)
-    _put_text(image, "Nutrition", ((x0 + x1) / 2, y0 + 0.04 * h), (0.8 * (x1 - x0), 0.04 * h), INK)
+    put_text(image, "Nutrition", ((x0 + x1) / 2, y0 + 0.04 * h), (0.8 * (x1 - x0), 0.04 * h), INK)
     rows = [
         "Serving 30 g",
         "Calories 110",
@@ -573,40 +265,40 @@ def _nutrition_panel(width_px: int, height_px: int, colour: RGB) -> np.ndarray:
     for row in range(len(rows)):
         y = round(top + row * pitch)
         cv2.line(image, (x0 + 4, y), (x1 - 4, y), INK, 1)
-    _text_lines(image, rows, (x0 + 6, top, x1 - 4, y1), INK)
+    text_lines(image, rows, (x0 + 6, top, x1 - 4, y1), INK)
     ingredients = ["Ingredients: whole", "grain oats, sugar,", "corn, salt, honey."]
-    _text_lines(image, ingredients, (x0, y1 + round(0.02 * h), x1, y1 + round(0.14 * h)), WHITE)
+    text_lines(image, ingredients, (x0, y1 + round(0.02 * h), x1, y1 + round(0.14 * h)), WHITE)
     return image
 
 
 def _cereal_spine(scheme: _CerealScheme, width_px: int, height_px: int) -> np.ndarray:
     """A side panel (RGB, height x width) with the product name running up it."""
-    rotated = _canvas(width_px, height_px, scheme.base)
+    rotated = canvas(width_px, height_px, scheme.base)
     cv2.rectangle(rotated, (0, 0), (height_px, round(0.2 * width_px)), scheme.accent, -1)
     name = " ".join(scheme.name)
-    _put_text(rotated, name, (height_px / 2, 0.58 * width_px), (0.85 * height_px, 0.4 * width_px), WHITE, INK)
+    put_text(rotated, name, (height_px / 2, 0.58 * width_px), (0.85 * height_px, 0.4 * width_px), WHITE, INK)
     return np.ascontiguousarray(np.rot90(rotated))
 
 
 def _cereal_top(scheme: _CerealScheme, width_px: int, height_px: int) -> np.ndarray:
     """The top panel (RGB, height x width): the product name."""
-    image = _canvas(height_px, width_px, scheme.base)
+    image = canvas(height_px, width_px, scheme.base)
     centre, box = (width_px / 2, height_px / 2), (0.8 * width_px, 0.35 * height_px)
-    _put_text(image, " ".join(scheme.name), centre, box, scheme.accent, INK)
+    put_text(image, " ".join(scheme.name), centre, box, scheme.accent, INK)
     return image
 
 
 def _cereal_bottom(width_px: int, height_px: int, seed: int) -> np.ndarray:
     """The bottom panel (RGB, height x width): a white barcode label."""
     w, h = width_px, height_px
-    image = _canvas(h, w, WHITE)
+    image = canvas(h, w, WHITE)
     bars = np.random.default_rng(seed).integers(1, 4, 40)
     x = round(0.3 * w)
     for index, bar in enumerate(bars):
         if index % 2 == 0:
             cv2.rectangle(image, (x, round(0.2 * h)), (x + bar * 2 - 1, round(0.7 * h)), INK, -1)
         x += bar * 2
-    _put_text(image, "0 12345 67890 5", (w / 2, 0.83 * h), (0.4 * w, 0.1 * h), INK, weight=1.0)
+    put_text(image, "0 12345 67890 5", (w / 2, 0.83 * h), (0.4 * w, 0.1 * h), INK, weight=1.0)
     return image
 
 
@@ -623,11 +315,11 @@ def cereal_box_texture(variant: int = 0) -> np.ndarray:
         "top": _cereal_top(scheme, *size["top"]),
         "bottom": _cereal_bottom(*size["bottom"], seed=variant),
     }
-    atlas = _canvas(net["bottom"][3], net["back"][2], scheme.base)
+    atlas = canvas(net["bottom"][3], net["back"][2], scheme.base)
     for face, panel in panels.items():
         x0, y0, x1, y1 = net[face]
         atlas[y0:y1, x0:x1] = panel
-    return _grain(atlas, variant, 2.0)
+    return add_grain(atlas, variant, 2.0)
 
 
 def cereal_box(variant: int = 0) -> ObjectAsset:
@@ -669,22 +361,25 @@ _MUG_SCHEMES = (
 )
 
 
-def _mug_profile() -> _Profile:
+def _mug_profile() -> RevolveProfile:
     """The mug's hollow profile: recessed base, rounded foot, wall, rim, inner wall, inner floor."""
     r, h, wall, floor = MUG_DIAMETER_M / 2, MUG_HEIGHT_M, _MUG_WALL_M, MUG_FLOOR_M
     inner, fillet = r - wall, 0.004
-    return _Profile.join(
+    return RevolveProfile.join(
         {
             "base": [(0.0, 0.0015), (r - 0.008, 0.0015)],
             "foot": np.concatenate(
-                [[(r - 0.006, 0.0), (r - 0.003, 0.0)], _arc((r - 0.003, 0.003), (0.003, 0.003), (-90, 0), 4)]
+                [
+                    [(r - 0.006, 0.0), (r - 0.003, 0.0)],
+                    elliptical_arc((r - 0.003, 0.003), (0.003, 0.003), (-90, 0), 4),
+                ]
             ),
             "outer": [(r, h - wall / 2)],
-            "rim": _rim(r, inner, h),
+            "rim": half_round_rim(r, inner, h),
             "inner": np.concatenate(
                 [
                     [(inner, floor + fillet)],
-                    _arc((inner - fillet, floor + fillet), (fillet, fillet), (0, -90), 4),
+                    elliptical_arc((inner - fillet, floor + fillet), (fillet, fillet), (0, -90), 4),
                 ]
             ),
             "floor": [(0.0, floor)],
@@ -705,12 +400,12 @@ def _mug_handle_path(steps: int = 48) -> np.ndarray:
 
 
 def _glaze_wrap(
-    profile: _Profile, radius_m: float, scheme: _GlazeScheme, inside: tuple[str, ...]
+    profile: RevolveProfile, radius_m: float, scheme: _GlazeScheme, inside: tuple[str, ...]
 ) -> np.ndarray:
     """A ceramic's wrap texture (RGB uint8) for ``profile``: bare clay on the base and foot, the inner glaze
     on the ``inside`` parts, the outer glaze elsewhere; square pixels on the surface at ``radius_m``."""
     height, width = profile.wrap_shape(radius_m, 1024)
-    image = _canvas(height, width, scheme.outer)
+    image = canvas(height, width, scheme.outer)
     for part, colour in [("base", UNGLAZED), ("foot", UNGLAZED)] + [(part, scheme.inner) for part in inside]:
         top, bottom = profile.rows(part, height)
         image[top:bottom] = colour
@@ -733,10 +428,10 @@ def _print_badge(
     pitch = 0.6 * size_px / len(scheme.print_lines)
     for row, line in enumerate(scheme.print_lines):
         y = cy + (row - (len(scheme.print_lines) - 1) / 2) * pitch
-        _put_text(image, line, (cx, y), (0.7 * size_px, 0.6 * pitch), scheme.accent)
+        put_text(image, line, (cx, y), (0.7 * size_px, 0.6 * pitch), scheme.accent)
 
 
-def _mug_wrap(profile: _Profile, scheme: _GlazeScheme) -> np.ndarray:
+def _mug_wrap(profile: RevolveProfile, scheme: _GlazeScheme) -> np.ndarray:
     """The mug body's wrap (RGB uint8): inner glaze over the rim and inside, and any printed badge
     4.5 cm across on the front (u = 0.75, facing -y, with the handle on the right)."""
     r = MUG_DIAMETER_M / 2
@@ -756,16 +451,16 @@ def mug(variant: int = 0) -> ObjectAsset:
     scheme = _MUG_SCHEMES[variant % len(_MUG_SCHEMES)]
     profile = _mug_profile()
     wrap = _mug_wrap(profile, scheme)
-    atlas, (wrap_rect, handle_rect) = _stack_atlas([wrap, _canvas(32, wrap.shape[1], scheme.outer)])
-    body_vertices, body_faces, body_uv = _revolve_surface(profile.points, 96)
-    handle_vertices, handle_faces, handle_uv = _sweep_tube(
+    atlas, (wrap_rect, handle_rect) = stack_atlas([wrap, canvas(32, wrap.shape[1], scheme.outer)])
+    body_vertices, body_faces, body_uv = revolve_surface(profile.points, 96)
+    handle_vertices, handle_faces, handle_uv = sweep_tube(
         _mug_handle_path(), _MUG_HANDLE_HALF_AXES_M, np.array([0.0, 1.0, 0.0]), 16
     )
-    mesh = _textured_mesh(
+    mesh = textured_mesh(
         np.concatenate([body_vertices, handle_vertices]),
         np.concatenate([body_faces, handle_faces + len(body_vertices)]),
-        np.concatenate([_into_rect(body_uv, wrap_rect), _into_rect(handle_uv, handle_rect)]),
-        _grain(atlas, variant, 1.5),
+        np.concatenate([into_rect(body_uv, wrap_rect), into_rect(handle_uv, handle_rect)]),
+        add_grain(atlas, variant, 1.5),
     )
     return ObjectAsset.from_mesh(f"mug_{variant}", "mug", mesh)
 
@@ -785,26 +480,26 @@ _BOWL_SCHEMES = (
 )
 
 
-def _bowl_profile() -> _Profile:
+def _bowl_profile() -> RevolveProfile:
     """The bowl's hollow profile: recessed base, foot ring, elliptical outer wall, rim, inner wall, floor."""
     r, wall = BOWL_DIAMETER_M / 2, _BOWL_WALL_M
     centre_z = BOWL_HEIGHT_M - wall / 2
     foot_r, foot_z = 0.0385, 0.006
     start = np.arccos(foot_r / r)
     outer_half_height = (centre_z - foot_z) / np.sin(start)
-    return _Profile.join(
+    return RevolveProfile.join(
         {
             "base": [(0.0, 0.003), (0.029, 0.003)],
             "foot": [(0.031, 0.0), (0.036, 0.0), (foot_r, foot_z)],
-            "outer": _arc((0.0, centre_z), (r, outer_half_height), (-np.degrees(start), 0), 16),
-            "rim": _rim(r, r - wall, BOWL_HEIGHT_M),
-            "inner": _arc((0.0, centre_z), (r - wall, centre_z - BOWL_FLOOR_M), (0, -90), 15)[:-1],
+            "outer": elliptical_arc((0.0, centre_z), (r, outer_half_height), (-np.degrees(start), 0), 16),
+            "rim": half_round_rim(r, r - wall, BOWL_HEIGHT_M),
+            "inner": elliptical_arc((0.0, centre_z), (r - wall, centre_z - BOWL_FLOOR_M), (0, -90), 15)[:-1],
             "floor": [(0.0, BOWL_FLOOR_M)],
         }
     )
 
 
-def _bowl_wrap(profile: _Profile, scheme: _GlazeScheme) -> np.ndarray:
+def _bowl_wrap(profile: RevolveProfile, scheme: _GlazeScheme) -> np.ndarray:
     """The bowl's wrap (RGB uint8): inner glaze inside, an accent band over the rim, any ring of dots."""
     wrap = _glaze_wrap(profile, BOWL_DIAMETER_M / 2, scheme, inside=("inner", "floor"))
     height, width = wrap.shape[:2]
@@ -823,8 +518,8 @@ def bowl(variant: int = 0) -> ObjectAsset:
     """A glazed bowl on a foot ring: 0.16 m diameter, 0.06 m tall, open top; category ``bowl``."""
     scheme = _BOWL_SCHEMES[variant % len(_BOWL_SCHEMES)]
     profile = _bowl_profile()
-    wrap = _grain(_bowl_wrap(profile, scheme), variant, 1.5)
-    mesh = _revolve_wrapped(profile.points, wrap, 96)
+    wrap = add_grain(_bowl_wrap(profile, scheme), variant, 1.5)
+    mesh = revolve_wrapped(profile.points, wrap, 96)
     return ObjectAsset.from_mesh(f"bowl_{variant}", "bowl", mesh)
 
 
@@ -852,17 +547,17 @@ _BOTTLE_SCHEMES = (
 )
 
 
-def _bottle_profile() -> _Profile:
+def _bottle_profile() -> RevolveProfile:
     """The bottle's closed profile: punted base, heel, straight wall (label band), shoulder, neck, cap."""
     r, h = BOTTLE_DIAMETER_M / 2, BOTTLE_HEIGHT_M
     neck_r, cap_r = 0.0125, 0.0148
     s = np.linspace(0.0, 1.0, 13)[1:]
     shoulder = np.stack([neck_r + (r - neck_r) * (1.0 + np.cos(np.pi * s)) / 2, 0.15 + 0.055 * s], axis=1)
-    return _Profile.join(
+    return RevolveProfile.join(
         {
             "base": [(0.0, 0.004), (0.026, 0.0)],
             "heel": np.concatenate(
-                [[(r - 0.004, 0.0)], _arc((r - 0.004, 0.004), (0.004, 0.004), (-90, 0), 4)]
+                [[(r - 0.004, 0.0)], elliptical_arc((r - 0.004, 0.004), (0.004, 0.004), (-90, 0), 4)]
             ),
             "glass_low": [(r, 0.045)],
             "label": [(r, 0.135)],
@@ -871,17 +566,17 @@ def _bottle_profile() -> _Profile:
             "neck": [(neck_r, 0.226)],
             "cap_side": [(cap_r, 0.226), (cap_r, h - 0.002)],
             "cap_top": np.concatenate(
-                [_arc((cap_r - 0.002, h - 0.002), (0.002, 0.002), (0, 90), 3), [(0.0, h)]]
+                [elliptical_arc((cap_r - 0.002, h - 0.002), (0.002, 0.002), (0, 90), 3), [(0.0, h)]]
             ),
         }
     )
 
 
-def _bottle_wrap(profile: _Profile, scheme: _BottleScheme) -> np.ndarray:
+def _bottle_wrap(profile: RevolveProfile, scheme: _BottleScheme) -> np.ndarray:
     """The bottle's wrap (RGB uint8): glass, a paper label band with the name on the front (u = 0.75, facing
     -y) and small print on the back, a ridged cap; square pixels on the wall."""
     height, width = profile.wrap_shape(BOTTLE_DIAMETER_M / 2, 1024)
-    image = _canvas(height, width, scheme.glass)
+    image = canvas(height, width, scheme.glass)
     top, bottom = profile.rows("label", height)
     image[top:bottom] = scheme.paper
     stripe = round(0.06 * (bottom - top))
@@ -889,9 +584,9 @@ def _bottle_wrap(profile: _Profile, scheme: _BottleScheme) -> np.ndarray:
     label_height = bottom - top - 4 * stripe
     for row, line in enumerate(scheme.label):
         centre = (0.75 * width, top + 2 * stripe + (row + 0.5) * label_height / 2)
-        _put_text(image, line, centre, (0.26 * width, 0.36 * label_height), scheme.ink, weight=2.4)
+        put_text(image, line, centre, (0.26 * width, 0.36 * label_height), scheme.ink, weight=2.4)
     lines = ["Brewed and bottled by", "SCENE3D, Synthetic St.", "500 ml   5% vol", "Best before: see cap"]
-    _text_lines(
+    text_lines(
         image,
         lines,
         (round(0.14 * width), top + 3 * stripe, round(0.36 * width), bottom - 3 * stripe),
@@ -900,7 +595,7 @@ def _bottle_wrap(profile: _Profile, scheme: _BottleScheme) -> np.ndarray:
     image[profile.rows("cap_top", height)[0] : profile.rows("cap_side", height)[1]] = scheme.cap
     side_top, side_bottom = profile.rows("cap_side", height)
     for x in range(0, width, 12):
-        image[side_top:side_bottom, x : x + 4] = _mix(scheme.cap, INK, 0.35)
+        image[side_top:side_bottom, x : x + 4] = mix_colours(scheme.cap, INK, 0.35)
     return image
 
 
@@ -908,8 +603,8 @@ def bottle(variant: int = 0) -> ObjectAsset:
     """A capped glass bottle with a paper label: 0.07 m diameter, 0.25 m tall; category ``bottle``."""
     scheme = _BOTTLE_SCHEMES[variant % len(_BOTTLE_SCHEMES)]
     profile = _bottle_profile()
-    texture = _grain(_bottle_wrap(profile, scheme), variant, 1.5)
-    mesh = _revolve_wrapped(profile.points, texture, 64)
+    texture = add_grain(_bottle_wrap(profile, scheme), variant, 1.5)
+    mesh = revolve_wrapped(profile.points, texture, 64)
     return ObjectAsset.from_mesh(f"bottle_{variant}", "bottle", mesh)
 
 
