@@ -55,13 +55,6 @@ def apply_gains(layers: list[Layer], gains: list[np.ndarray | None]) -> list[Lay
     ]
 
 
-def match_colour(
-    background_rgb: np.ndarray, layers: list[Layer], instances: np.ndarray, strength: float, ring_px: int = 12
-) -> list[Layer]:
-    """Layers tinted towards the scene's light around them (see colour_gains)."""
-    return apply_gains(layers, colour_gains(background_rgb, layers, instances, strength, ring_px))
-
-
 @dataclass(frozen=True)
 class ShadowParams:
     """A soft contact shadow: the surface is darkened by ``strength`` under the object's

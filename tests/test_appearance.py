@@ -13,11 +13,12 @@ from hypothesis.extra import numpy as hnp
 from scene3d.appearance import (
     SensorParams,
     ShadowParams,
+    apply_gains,
+    colour_gains,
     distance_to_convex_polygon,
     estimate_blur_sigma_px,
     estimate_noise_sigma,
     gray,
-    match_colour,
     match_sensor,
     sensor_profile,
     shadow_factors,
@@ -31,11 +32,15 @@ def test_colour_match_moves_an_object_towards_its_surroundings() -> None:
     instances = np.zeros((40, 40), np.int32)
     instances[10:30, 10:30] = 1
     grey = Layer(np.full((40, 40, 3), 0.5, np.float32), np.ones((40, 40), np.float32))
-    (unchanged,) = match_colour(background, [grey], instances, 0.0)
+
+    def matched(strength: float) -> list[Layer]:  # as scene3d.pipeline matches the layers' colour
+        return apply_gains([grey], colour_gains(background, [grey], instances, strength))
+
+    (unchanged,) = matched(0.0)
     assert unchanged is grey
-    (full,) = match_colour(background, [grey], instances, 1.0)
+    (full,) = matched(1.0)
     np.testing.assert_allclose(full.rgb[20, 20], np.array([200, 150, 100]) / 255.0, atol=1e-3)
-    (partial,) = match_colour(background, [grey], instances, 0.3)
+    (partial,) = matched(0.3)
     expected = 0.5 * ((np.array([200, 150, 100]) / 255.0 + 1e-3) / (0.5 + 1e-3)) ** 0.3
     np.testing.assert_allclose(partial.rgb[20, 20], expected, atol=1e-4)
     np.testing.assert_array_equal(partial.alpha, grey.alpha)

@@ -14,7 +14,6 @@ from scene3d.io.nyu_labeled import (
     accel_to_gravity,
     count_frames,
     iter_frames,
-    read_frame,
     scene_ids,
     validate_file,
 )
@@ -231,14 +230,6 @@ def test_frames_are_read_one_at_a_time(mat, monkeypatch) -> None:
     big = [(name, args) for name, args in reads if name in ("/images", "/depths", "/rawDepths", "/labels")]
     assert sorted(name for name, _ in big) == ["/images", "/labels", "/rawDepths"]
     assert all(args == 0 for _, args in big)
-
-
-def test_read_frame_picks_one_frame_with_its_id(mat, scenes) -> None:
-    scene = read_frame(mat, 2)
-    assert scene.scene_id == "nyu_kitchen_0002"
-    np.testing.assert_array_equal(scene.rgb, scenes[2].rgb)
-    with pytest.raises(InputError, match="out of range"):
-        read_frame(mat, 4)
 
 
 def test_count_and_validate(mat) -> None:

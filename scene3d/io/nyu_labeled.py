@@ -272,14 +272,3 @@ def iter_frames(path: Path, use_raw_depth: bool = True) -> Iterator[Scene]:
         contents = _contents(path, f)
         for index, scene_id in enumerate(scene_ids(contents.scene_types)):
             yield _frame(path, f, contents, index, scene_id, use_raw_depth)
-
-
-def read_frame(path: Path, index: int, use_raw_depth: bool = True) -> Scene:
-    """Frame ``index`` (0-based, file order) alone, with the id it has in :func:`iter_frames`."""
-    path = Path(path)
-    with _open(path) as f:
-        contents = _contents(path, f)
-        if not 0 <= index < contents.frames:
-            raise InputError(path, f"frame index {index} is out of range (the file has {contents.frames})")
-        scene_id = scene_ids(contents.scene_types[: index + 1])[index]
-        return _frame(path, f, contents, index, scene_id, use_raw_depth)

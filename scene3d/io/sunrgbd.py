@@ -31,7 +31,6 @@ by theta gets ``(0, cos theta, sin theta)``.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -214,9 +213,3 @@ def frame_folders(root: Path) -> list[Path]:
             root, "no SUN RGB-D frame in it (a frame folder holds image/, depth/ and intrinsics.txt)"
         )
     return frames
-
-
-def iter_sunrgbd_frames(root: Path, use_bfx_depth: bool = False, prefix: str = "sun") -> Iterator[Scene]:
-    """The scenes of every frame folder :func:`frame_folders` finds, read one at a time."""
-    for folder in frame_folders(root):
-        yield read_sunrgbd_frame(folder, use_bfx_depth, prefix=prefix)
