@@ -56,7 +56,7 @@ class CompositeParams:
     Attributes:
         placement, occlusion: see PlacementParams and OcclusionParams.
         lighting_intensity: the key light's intensity.
-        colour_match: strength of :func:`scene3d.appearance.match_colour` (0 = off).
+        colour_match: strength of the colour matching, scene3d.appearance.colour_gains (0 = off).
         shadow: darkness of the contact shadows (0 = off; see scene3d.appearance.ShadowParams).
         blur_noise: blur and noise matched to the background (scene3d.appearance.match_blur_noise).
         blend: how the objects are blended in, a key of scene3d.compose.BLENDERS.

@@ -283,9 +283,7 @@ def test_augmentation_keeps_every_box_the_tight_box_of_its_warped_pixels(
 def datasets(tmp_path_factory) -> tuple[Path, Path]:
     root = tmp_path_factory.mktemp("detection")
     scenes = ("demo_kitchen_0001", "demo_dining_0001", "demo_shelf_0001")
-    train = JobConfig(
-        scenes=scenes, assets=("soda_can", "mug"), images=12, per_image=4, previews=False
-    )
+    train = JobConfig(scenes=scenes, assets=("soda_can", "mug"), images=12, per_image=4, previews=False)
     test = JobConfig(
         scenes=("demo_office_0001",), assets=("soda_can", "mug"), images=4, seed=9, previews=False
     )

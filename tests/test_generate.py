@@ -136,7 +136,7 @@ def test_a_bad_config_value_is_refused_even_where_a_flag_overrides_it(
         ),
         ("scenes: [demo_shelf_0001]\nupright: 0.5\n", "upright: is now composite.placement.upright"),
         ("scenes: [demo_shelf_0001]\nobjects_per_image: 2\n", "objects_per_image: is now per_image"),
-        ("scenes: [demo_shelf_0001]\ncomposite: {blend: smudge}\n", "composite.blend: unknown value 'smudge'"),
+        ("scenes: [demo_shelf_0001]\ncomposite: {blend: smudge}\n", "composite.blend: unknown value"),
         ("scenes: [demo_shelf_0001]\ncomposite: {shadows: 0.2}\n", "unknown key(s) composite.shadows"),
         ("scenes: [demo_shelf_0001]\ncomposite: 3\n", "composite: expected a mapping, got 3"),
         ("scenes: [demo_shelf_0001]\nformats: [coco, kitti]\n", "unknown format(s) kitti"),

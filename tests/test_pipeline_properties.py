@@ -139,9 +139,7 @@ def test_a_high_visibility_floor_and_an_exhausted_budget(renderer) -> None:
     composite = composite_on(scene, geometry, ASSETS, 6, np.random.default_rng(5), renderer, params=strict)
     assert all(a.visib_fract >= 0.9 for a in composite.annotations)
     no_overlap = CompositeParams(max_overlap=0.0, rejection_budget=5, blur_noise=False)
-    crowded = composite_on(
-        scene, geometry, ASSETS, 40, np.random.default_rng(5), renderer, params=no_overlap
-    )
+    crowded = composite_on(scene, geometry, ASSETS, 40, np.random.default_rng(5), renderer, params=no_overlap)
     assert len(crowded.placements) < 40
     assert crowded.shortfall_reason.startswith(
         f"placed {len(crowded.placements)} of 40: 5 candidates rejected"
