@@ -149,6 +149,23 @@ def test_a_job_file_asking_for_too_many_images_is_refused(tmp_path: Path) -> Non
         JobConfig(scenes=("demo_kitchen_0001",), images=10**8).validate("job.yaml")
 
 
+def test_more_objects_per_image_than_any_image_holds_is_one_line(capsys, tmp_path: Path) -> None:
+    """Unbounded, place would compare the 3D composites with 2D pastes of a list that long (7 TiB)."""
+    place = [
+        "place",
+        "--scene",
+        "demo_shelf_0001",
+        "--per-image",
+        "1000000000000",
+        "--out",
+        str(tmp_path / "o"),
+    ]
+    code, out, err = run_cli(capsys, *place)
+    assert code == 2 and out == ""
+    one_line(err, "objects_per_image: must be at most 1000")
+    assert not (tmp_path / "o").exists()
+
+
 # --- the checked COCO input --------------------------------------------------------------------
 
 SMALL_TRAIN = ["--iterations", "1", "--batch", "1", "--input-size", "64x48", "--width", "4"]

@@ -2,7 +2,8 @@
 
 Whatever happens, every visible file of the output folder is complete (it has the bytes
 the uninterrupted job writes), only a finished job has a manifest, and ``--resume``
-finishes the job with exactly the uninterrupted bytes.
+finishes the job with exactly the uninterrupted bytes. A stopped or failed ``place`` leaves
+nothing behind and offers no ``--resume``.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from tests_support import (
     KillOnce,
     assert_partial_tree,
     assert_same_tree,
+    one_line_error,
     process_group,
     processes,
     records_written,
@@ -216,3 +218,35 @@ def test_workers_die_with_a_driver_killed_outright(tmp_path: Path, start_job) ->
     os.kill(process.pid, signal.SIGKILL)
     process.communicate(timeout=60)
     assert wait_until(lambda: process_group(process.pid) == [], 10), "the workers must die with their driver"
+
+
+@pytest.mark.slow
+def test_sigterm_during_place_leaves_no_staging_folder(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    command = [sys.executable, "-m", "scene3d", "place", "--scene", "demo_shelf_0001", "--images", "400"]
+    process = subprocess.Popen(
+        [*command, "--no-compare", "--out", str(out)],
+        start_new_session=True,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    staged = lambda: any((s / "records").is_dir() for s in tmp_path.glob(".out.partial-*"))  # noqa: E731
+    assert wait_until(staged, 180), "place must have started writing"
+    os.kill(process.pid, signal.SIGTERM)
+    _, err = process.communicate(timeout=60)
+    assert process.returncode == 143, err
+    assert err.splitlines() == ["scene3d: interrupted by SIGTERM"]
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.slow
+def test_place_on_a_full_disk_does_not_offer_a_resume_it_lacks(capsys, tmp_path: Path, monkeypatch) -> None:
+    monkeypatch.setattr(scene3d.io.files, "os", FullDisk(20_000))
+    code, _, err = run_cli(
+        capsys, "place", "--scene", "demo_shelf_0001", "--no-compare", "--out", str(tmp_path / "o")
+    )
+    monkeypatch.undo()
+    assert code == 1
+    one_line_error(err, "No space left on device")
+    assert "resume" not in err
+    assert list(tmp_path.iterdir()) == []

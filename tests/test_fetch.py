@@ -18,7 +18,7 @@ from scene3d.errors import InputError, JobError
 from scene3d.io import fetch
 from scene3d.io.fetch import download
 
-from tests_support import run_cli, serve_bytes
+from tests_support import data_args, one_line_error, run_cli, serve_bytes
 
 PAYLOAD = bytes(range(256)) * 4000  # about 1 MB
 
@@ -171,3 +171,30 @@ def test_a_full_disk_removes_the_partial_download_and_exits_1(
     code, _, err = run_cli(capsys, *args, "--url", f"{server.url}/file")
     assert code == 1 and err.count("\n") == 1 and "No space left on device" in err
     assert list((tmp_path / "dl").iterdir()) == []
+
+
+# --- a resumed reply that does not continue the partial file, a redirect loop ---
+
+
+def test_a_resume_reply_from_the_wrong_byte_never_grows_the_partial_file(tmp_path: Path) -> None:
+    payload = bytes(range(256)) * 400
+    target, partial = tmp_path / "data.bin", tmp_path / "data.bin.part"
+    with serve_bytes(payload) as server:
+        server.cut_after = 30_000
+        with pytest.raises(InputError, match="resume"):
+            download(f"{server.url}/file", target, progress=False)
+        server.ignore_range = True  # a 206 from byte 0, whatever the Range asked
+        with pytest.raises(InputError, match="does not continue at byte 30000") as error:
+            download(f"{server.url}/file", target, progress=False)
+        assert "\n" not in str(error.value)
+        assert not partial.exists()
+        assert download(f"{server.url}/file", target, progress=False).read_bytes() == payload
+
+
+def test_a_redirect_loop_is_one_line(capsys, tmp_path: Path) -> None:
+    with serve_bytes(b"") as server:
+        code, _, err = run_cli(
+            capsys, *data_args(tmp_path), "fetch", "nyu-labeled", "--url", f"{server.url}/loop"
+        )
+    assert code == 2
+    one_line_error(err, "/loop: download failed: HTTP 302")

@@ -4,10 +4,14 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import json
 import os
+import shutil
 import signal
+import struct
 import threading
 import time
+import zlib
 from collections.abc import Callable, Iterator
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
@@ -16,6 +20,7 @@ import numpy as np
 
 from scene3d.camera import NYU_INTRINSICS
 from scene3d.cli import main
+from scene3d.io.catalog import assets_dir
 
 NYU = NYU_INTRINSICS
 
@@ -225,3 +230,65 @@ class _BudgetedFile:
 def records_written(out: Path) -> int:
     """How many images of a job in ``out`` are complete."""
     return len(list((out / "records").glob("*.json"))) if (out / "records").is_dir() else 0
+
+
+# -- scenes, command lines and checks shared by the bad-input tests ------------------------
+
+SHELF = assets_dir() / "scenes" / "demo_shelf_0001"
+OFFICE = assets_dir() / "scenes" / "demo_office_0001"
+JOB = ["--assets", "soda_can", "--images", "2", "--per-image", "1", "--seed", "3", "--no-previews"]
+"""A small job on whatever --scenes names: two images of one can each."""
+
+
+def one_line_error(err: str, *fragments: str) -> None:
+    """``err`` is one scene3d line holding every fragment."""
+    assert err.count("\n") == 1 and err.startswith("scene3d"), err
+    for fragment in fragments:
+        assert fragment in err, err
+
+
+def listing(root: Path) -> dict[str, bytes]:
+    """Every file under ``root``, hidden ones included, by relative path."""
+    return tree_bytes(root)
+
+
+def scene_copy(tmp: Path, source: Path = SHELF, name: str = "scene") -> Path:
+    folder = tmp / name
+    shutil.copytree(source, folder)
+    return folder
+
+
+def edit_spec(folder: Path, **changes: object) -> Path:
+    spec = json.loads((folder / "scene.json").read_text())
+    spec.update(changes)
+    (folder / "scene.json").write_text(json.dumps(spec))
+    return folder
+
+
+def data_args(tmp: Path) -> list[str]:
+    return ["--data-dir", str(tmp / "data")]
+
+
+def png_declaring(width: int, height: int, real: bool = False) -> bytes:
+    """A PNG whose header declares ``width`` x ``height`` grey pixels: a real, black image
+    (small once compressed), or just the header and a few bytes of pixels."""
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    header = struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0)
+    pixels = zlib.compress(bytes((width + 1) * height if real else 4096))
+    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header) + chunk(b"IDAT", pixels) + chunk(b"IEND", b"")
+
+
+def place(tmp: Path, scene: Path | str, *extra: str, out: str | None = None) -> list[str]:
+    """``place`` of ``scene`` into ``tmp/out`` (or ``out``), without the comparison."""
+    return [
+        "place",
+        "--scene",
+        str(scene),
+        "--no-compare",
+        "--out",
+        str(tmp / "out") if out is None else out,
+        *extra,
+    ]
