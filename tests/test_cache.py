@@ -117,7 +117,7 @@ def test_a_tampered_entry_of_the_right_layout_is_not_believed(cache: Path) -> No
     ],
 )
 def test_implausible_cached_poses_are_searched_again(cache: Path, damage: str) -> None:
-    """Each was read as poses (or raised) before: the third hostile pass's tampered entries."""
+    """Tampered entries of the right layout: each must be found implausible, not read as poses."""
     computed = _poses(mug(0))
     (entry,) = (cache / "stable_poses").glob("*.npz")
     with np.load(entry) as original:

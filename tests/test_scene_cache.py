@@ -226,8 +226,8 @@ def test_a_linked_folder_or_entry_never_reaches_outside_the_cache(tmp_path: Path
 
 
 def test_one_array_named_by_many_nodes_is_decoded_once(monkeypatch) -> None:
-    """A record naming one large array as a thousand k-d trees (a small entry, hours of work
-    before) builds one tree."""
+    """A record naming one large array as a thousand k-d trees (a small entry, hours of work if
+    each were decoded) builds one tree."""
     arrays = encode_record((cKDTree(np.zeros((4, 2))),))
     record = json.loads(arrays["record"].tobytes())
     record["v"] = record["v"] * 1000
@@ -249,9 +249,8 @@ def _same(one: dict[str, np.ndarray], other: dict[str, np.ndarray]) -> bool:
 
 
 def test_a_preparation_is_the_same_to_the_bit_run_after_run(kitchen: Scene) -> None:
-    """The fifth hostile pass's flaky test: OpenCV's precise distance transform, under the
-    supported cells' clearances, gave two answers for the same cells now and then (clearances
-    2e-6 apart); they now come from scipy's exact transform."""
+    """The supported cells' clearances come from scipy's exact distance transform: OpenCV's
+    precise one gives two answers for the same cells now and then (clearances 2e-6 apart)."""
     geometry = analyse_scene(kitchen)
     first = encode_record(prepare_scene(kitchen, geometry, CompositeParams()))
     for _ in range(5):
@@ -312,7 +311,8 @@ def _rewrite(entry: Path, value) -> None:
 def test_a_tampered_scene_entry_of_the_right_layout_is_computed_again(
     kitchen: Scene, tmp_path: Path, monkeypatch, how: str
 ) -> None:
-    """The fifth hostile pass's entries: each was a traceback or a different dataset."""
+    """Entries that decode but hold what the code never makes: each is computed again, neither
+    a traceback nor a different dataset."""
     monkeypatch.setenv("SCENE3D_CACHE", str(tmp_path))
     params = CompositeParams()
     geometry = analysed_scene(kitchen)

@@ -240,7 +240,7 @@ def test_the_sequence_command_with_odometry_reports_drift_and_pose_error(
     assert code == 2 and err.count("\n") == 1 and "no such sequence folder" in err
 
 
-# --- a trajectory is used whatever its name, or refused naming why (issue: --trajectory poses.txt) ---
+# --- a trajectory is used whatever its name (--trajectory poses.txt), or refused naming why ---
 
 WORLD_SHIFT = quaternion_pose([0.4, -0.2, 0.1, 0.0, 0.0, np.sin(0.15), np.cos(0.15)])
 """Another world frame: the same relative motion, so the poses still agree with the depth."""

@@ -92,7 +92,8 @@ def test_a_small_base_does_not_stand_in_a_gap() -> None:
 
 def test_sparse_far_pixels_make_no_huge_surface() -> None:
     """A low deck 4-12 m away seen through sparse far readings (and the far floor, whose noise fits
-    the deck's plane) was a 118 m^2 surface, twice what its pixels cover: it is cut down to its cells."""
+    the deck's plane) would outline a 118 m^2 surface, twice what its pixels cover: it is cut down to
+    its cells."""
     world_from_camera = camera_pose((0.0, 0.0, 0.9), 12.0)
     meshes = [box((-6, -1, -0.1), (6, 30, 0.0)), box((-3, 4.0, 0.0), (3, 12.0, 0.36))]
     hits = raycast(NYU, meshes, world_from_camera)

@@ -84,6 +84,6 @@ def test_the_lmo_ape_keeps_its_hue_and_saturation(realdata: Path, tmp_path: Path
     vertex_hue, vertex_saturation = _hue_saturation(ape.mesh.visual.vertex_colors[:, :3].mean(axis=0))
     rendered_hue, rendered_saturation = _hue_saturation(_interior(renderer, ape).mean(axis=0) * 255)
     # measured: vertex mean (150, 55, 56): hue 359 deg, saturation 0.63; rendered (108, 43, 44):
-    # hue 359 deg, saturation 0.60 (before the fix (141, 90, 91): saturation 0.36)
+    # hue 359 deg, saturation 0.60 (unlinearised colours render (141, 90, 91): saturation 0.36)
     assert _hue_apart(rendered_hue, vertex_hue) <= HUE_TOLERANCE_DEG
     assert rendered_saturation >= SATURATION_KEPT * vertex_saturation
