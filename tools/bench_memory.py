@@ -5,7 +5,7 @@
 
 Both jobs are the throughput benchmark's (tools/bench_throughput.py: the built-in rooms, five
 objects, 4 per image, default settings), each in a fresh process with ``--workers`` workers.
-The target (issue 8): the large job's peak RSS per worker within 10% of the small one's. The
+The target: the large job's peak RSS per worker within 10% of the small one's. The
 driver's peak is printed too (it keeps a few numbers per image and streams coco.json from the
 record files). The 10,000-image job writes about 9 GB into a temporary folder and removes it.
 """

@@ -19,7 +19,7 @@ here at best (this machine's two virtual cores share more than plain CPU work sh
 printed too). Scene analyses and preparations come from scene3d's cache once the first round
 has filled it (as in any job on scenes seen before); one more 3D job per round starts with a cache
 that holds none of them (the rest of it, stable poses and textures, copied), for the start-up of a
-job on new scenes. Targets (issue 18): 3D >= 1.0x the 2D baseline in the same run;
+job on new scenes. Targets: 3D >= 1.0x the 2D baseline in the same run;
 >= 20 composites/s per worker core with default settings; 2 workers >= 1.85x one; start-up to
 the first image under 3 s; support planes computed once per scene.
 """
