@@ -37,7 +37,7 @@ from tests_support import SHELF, data_args, listing, one_line_error, place, run_
         "shadow-beyond-one",
         "upright-not-a-number",
         "frame-only-setting-in-a-video",
-    ],  # fmt: skip
+    ],
 )
 def test_option_mistakes_are_one_line(capsys, tmp_path: Path, args: list[str], problem: str) -> None:
     code, out, err = run_cli(capsys, *args, "--out", str(tmp_path / "out"))
