@@ -61,6 +61,7 @@ from scene3d.jobs.engines import ENGINES
 from scene3d.jobs.generate import (
     MAX_IMAGES,
     MAX_WORKERS,
+    Execution,
     JobConfig,
     expand_scenes,
     generate,
@@ -707,16 +708,8 @@ def _generate(args: argparse.Namespace) -> int:
         check_apart(args.out, [args.config])
     in_place = writes_in_place(args.out, args.resume, args.overwrite)
     try:
-        summary = generate(
-            config,
-            args.out,
-            args.workers,
-            args.resume,
-            args.overwrite,
-            args.data_dir,
-            engine=args.engine,
-            address=args.address,
-        )
+        execution = Execution(args.workers, args.engine, args.address)
+        summary = generate(config, args.out, execution, args.resume, args.overwrite, args.data_dir)
     except (JobError, Interrupted) as error:
         if not in_place:
             hint = f"{args.out} is as it was"

@@ -21,7 +21,7 @@ from pathlib import Path
 import pytest
 
 import scene3d.io.files
-from scene3d.jobs.generate import JobConfig, generate
+from scene3d.jobs.generate import Execution, JobConfig, generate
 
 from tests_support import (
     FullDisk,
@@ -69,7 +69,7 @@ def test_a_killed_worker_is_replaced_and_its_images_made_again(reference: Path, 
     out = tmp_path / "out"
     killer = KillOnce(local_workers, lambda: records_written(out) >= 1)
     killer.start()
-    generate(JOB, out, workers=2)
+    generate(JOB, out, Execution(2))
     killer.done.set()
     assert killer.killed is not None, "a worker must have been killed mid-job"
     assert_same_tree(reference, out)

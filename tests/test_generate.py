@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from scene3d.io.folder import write_scene_folder
-from scene3d.jobs.generate import JobConfig, generate
+from scene3d.jobs.generate import Execution, JobConfig, generate
 from scene3d.scene import Scene
 from scene3d.synth.raycast import box, raycast
 
@@ -36,13 +36,13 @@ pytestmark = pytest.mark.slow  # every test here takes seconds (see docs/testing
 @pytest.fixture(scope="module")
 def one_worker(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("gen") / "one"
-    generate(JOB, out, workers=1)
+    generate(JOB, out, Execution(1))
     return out
 
 
 def test_two_workers_write_the_same_bytes_as_one(one_worker: Path, tmp_path: Path) -> None:
     out = tmp_path / "two"
-    generate(JOB, out, workers=2)
+    generate(JOB, out, Execution(2))
     assert_same_tree(one_worker, out)
 
 
@@ -172,7 +172,7 @@ def command(out: Path, *extra: str) -> list[str]:
     return [
         sys.executable, "-m", "scene3d", "generate",
         "--scenes", ",".join(JOB.scenes), "--assets", ",".join(JOB.assets),
-        "--images", str(JOB.images), "--per-image", str(JOB.objects_per_image), "--seed", str(JOB.seed),
+        "--images", str(JOB.images), "--per-image", str(JOB.per_image), "--seed", str(JOB.seed),
         "--formats", ",".join(JOB.formats), "--out", str(out), *extra,
     ]  # fmt: skip
 
@@ -203,7 +203,7 @@ def test_a_2d_baseline_dataset_is_generated_the_same_way(tmp_path: Path) -> None
 
     job = JobConfig(scenes=("demo_kitchen_0001",), assets=("soda_can", "bottle"), images=3, method="SP-BL-SS")
     summary = generate(job, tmp_path / "a")
-    generate(job, tmp_path / "b", workers=2)
+    generate(job, tmp_path / "b", Execution(2))
     assert_same_tree(tmp_path / "a", tmp_path / "b")
     assert summary["images"] == 3 and summary["objects_placed"] == 12
     coco = COCO(str(tmp_path / "a" / "coco.json"))

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from scene3d.jobs.generate import JobConfig, generate
+from scene3d.jobs.generate import Execution, JobConfig, generate
 
 from tests_support import KillOnce, assert_same_tree, processes, records_written, run_cli
 
@@ -35,7 +35,7 @@ def local_ray():
 @pytest.fixture(scope="module")
 def local(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("ray") / "local"
-    generate(JOB, out, workers=2)
+    generate(JOB, out, Execution(2))
     return out
 
 
@@ -47,7 +47,7 @@ def busy_ray_worker() -> int | None:
 
 def test_ray_writes_the_local_engines_bytes(local_ray, local: Path, tmp_path: Path) -> None:
     out = tmp_path / "ray"
-    generate(JOB, out, workers=2, engine="ray")
+    generate(JOB, out, Execution(2, engine="ray"))
     assert_same_tree(local, out)
 
 
@@ -55,7 +55,7 @@ def test_a_killed_ray_worker_has_its_task_retried(local_ray, local: Path, tmp_pa
     out = tmp_path / "ray"
     killer = KillOnce(busy_ray_worker, lambda: records_written(out) >= 1)
     killer.start()
-    generate(JOB, out, workers=2, engine="ray")
+    generate(JOB, out, Execution(2, engine="ray"))
     killer.done.set()
     assert killer.killed is not None, "a Ray worker must have been killed mid-job"
     assert_same_tree(local, out)

@@ -39,7 +39,7 @@ import scene3d
 from scene3d.detection.experiment import Experiment, difference_markdown, run_experiment, table_markdown
 from scene3d.detection.params import AugmentParams, TrainParams
 from scene3d.io.files import json_bytes, write_bytes_atomic
-from scene3d.jobs.generate import JobConfig, generate
+from scene3d.jobs.generate import Execution, JobConfig, generate
 from scene3d.synth.demo_rooms import DINING_ID, KITCHEN_ID, OFFICE_ID, SHELF_ID
 from scene3d.synth.tabletop import view_tasks, write_backgrounds, write_test_set
 
@@ -179,7 +179,7 @@ def main() -> None:
                                 seed=job_seed, method=method, previews=False, antialias=True)  # fmt: skip
                 cached(out, f"{folder.parent.name}_{folder.name}", job.to_json(),
                        lambda j=job, f=folder:
-                       generate(j, f, workers=plan.workers, overwrite=True, data=data))  # fmt: skip
+                       generate(j, f, Execution(plan.workers), overwrite=True, data=data))  # fmt: skip
         train_sets[name] = out / "train" / f"{name}_s{{seed}}"
         if plan.synthetic_test_images and name in ("3D", "SP-BL-SF"):
             synthetic_tests[name] = out / "synthetic_test" / f"{name}_s{{seed}}"

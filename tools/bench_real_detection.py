@@ -52,7 +52,7 @@ from scene3d.detection.params import AugmentParams, TrainParams
 from scene3d.errors import InputError
 from scene3d.io.bop import read_bop_test
 from scene3d.io.files import write_bytes_atomic
-from scene3d.jobs.generate import generate, make_config
+from scene3d.jobs.generate import Execution, generate, make_config
 from scene3d.synth.demo_rooms import DINING_ID, KITCHEN_ID, OFFICE_ID, SHELF_ID
 
 BUILT_IN_ROOMS = (KITCHEN_ID, DINING_ID, OFFICE_ID, SHELF_ID)
@@ -230,7 +230,7 @@ def main() -> None:
             )  # fmt: skip
             cached(out, f"train_{folder.name}", job.to_json(),
                    lambda j=job, f=folder:
-                   generate(j, f, workers=plan.workers, overwrite=True, data=data))  # fmt: skip
+                   generate(j, f, Execution(plan.workers), overwrite=True, data=data))  # fmt: skip
         train_sets[name] = out / "train" / f"{_slug(name)}_s{{seed}}"
     clock.phase("training sets (composites)", start)
 

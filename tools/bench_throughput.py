@@ -42,7 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from scene3d.io.cache import cache_dir
-from scene3d.jobs.generate import JobConfig, generate
+from scene3d.jobs.generate import Execution, JobConfig, generate
 from scene3d.timing import STAGES, recording
 
 SCENES = ("demo_kitchen_0001", "demo_office_0001", "demo_dining_0001", "demo_shelf_0001")
@@ -58,7 +58,7 @@ def run_job(method: str, workers: int, images: int) -> dict:
     try:
         started = time.perf_counter()
         with recording() as times:
-            summary = generate(config, out / "dataset", workers=workers, progress=False)
+            summary = generate(config, out / "dataset", Execution(workers, progress=False))
         wall_s = time.perf_counter() - started
     finally:
         shutil.rmtree(out)

@@ -481,56 +481,69 @@ def _summary(records: list[_Brief], spec: DatasetSpec, config: JobConfig, skippe
     }
 
 
+@dataclass(frozen=True)
+class Execution:
+    """How a job runs, which never changes its bytes.
+
+    Attributes:
+        workers: processes computing images.
+        engine: local processes or Ray (see scene3d.jobs.engines.ENGINES).
+        address: the Ray cluster to join (None: a new local one, or "auto").
+        progress: show a progress bar (None: when stderr is a terminal).
+    """
+
+    workers: int = 1
+    engine: str = "local"
+    address: str | None = None
+    progress: bool | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class _Job:
+    """A job's config with its inputs resolved once: scene references, objects, data folder."""
+
+    config: JobConfig
+    refs: tuple[str, ...]
+    assets: list[ObjectAsset]
+    data: Path | None
+    execution: Execution
+
+
 def generate(
     config: JobConfig,
     out: Path,
-    workers: int = 1,
+    execution: Execution = Execution(),
     resume: bool = False,
     overwrite: bool = False,
     data: Path | None = None,
-    progress: bool | None = None,
-    engine: str = "local",
-    address: str | None = None,
 ) -> dict:
     """Run a dataset job into ``out`` and return its summary (see the module docstring).
 
-    ``engine`` (see scene3d.jobs.engines.ENGINES) runs the images on ``workers`` processes;
-    ``address`` is a Ray cluster's. Workers only compute; this process writes every
-    file. InputError before anything is written if a scene or object cannot be loaded,
-    no scene has a support surface, two scenes share an id, or ``out`` holds or lies in
-    an input; JobError if the disk refuses a file (what was written is complete: resume
-    later, or, for an overwrite, ``out`` is as it was). ``progress`` (default: stderr is a
-    terminal) shows a bar.
+    ``execution`` says how the images are computed (processes or Ray; workers only compute,
+    this process writes every file). InputError before anything is written if a scene or
+    object cannot be loaded, no scene has a support surface, two scenes share an id, or ``out``
+    holds or lies in an input; JobError if the disk refuses a file (what was written is
+    complete: resume later, or, for an overwrite, ``out`` is as it was).
     """
     config.validate("config")
     refs = expand_scenes(config.scenes, data)
     assets = catalog.load_objects(list(config.assets), data)
     check_apart(out, input_folders(refs, config.assets, data))
-    run = (config, refs, assets, workers, data, progress, engine, address)
+    job = _Job(config, refs, assets, data, execution)
     if writes_in_place(out, resume, overwrite):
-        return _generate_into(Path(out), resume, *run)
+        return _generate_into(Path(out), resume, job)
     with staged_dir(out, overwrite=True) as staging:
-        return _generate_into(staging, False, *run)
+        return _generate_into(staging, False, job)
 
 
-def _generate_into(
-    out: Path,
-    resume: bool,
-    config: JobConfig,
-    refs: tuple[str, ...],
-    assets: list[ObjectAsset],
-    workers: int,
-    data: Path | None,
-    progress: bool | None,
-    engine: str,
-    address: str | None,
-) -> dict:
+def _generate_into(out: Path, resume: bool, job: _Job) -> dict:
     """The job of :func:`generate`, written into the folder ``out``."""
-    runner = make_engine(engine, _start_worker, _stop_worker, (config, data), workers, address)
+    config, refs, data, run = job.config, job.refs, job.data, job.execution
+    runner = make_engine(run.engine, _start_worker, _stop_worker, (config, data), run.workers, run.address)
     try:
         # several workers: each scene is analysed and prepared by one, at the same time as the
         # others, and read from the cache by the rest (one worker prepares a scene at its first image)
-        checks = runner.map(_check_scene, [(ref, workers > 1 or engine == "ray") for ref in refs])
+        checks = runner.map(_check_scene, [(ref, run.workers > 1 or run.engine == "ray") for ref in refs])
         skipped = {scene_id: reason for scene_id, reason in checks if reason is not None}
         usable = [ref for ref, (_, reason) in zip(refs, checks, strict=True) if reason is None]
         if len(refs) == 1 and not usable:
@@ -552,7 +565,7 @@ def _generate_into(
         # depend on the order)
         order = sorted(range(config.images), key=lambda i: (i % len(usable), i))
         tasks = [(i, usable[i % len(usable)], scene_ids) for i in order if done[i] is None]
-        show = sys.stderr.isatty() if progress is None else progress
+        show = sys.stderr.isatty() if run.progress is None else run.progress
         with tqdm(
             total=config.images, initial=config.images - len(tasks), unit="image", disable=not show
         ) as bar:
@@ -564,7 +577,7 @@ def _generate_into(
         runner.close(abort=True)
         raise
     runner.close()
-    return _finish(out, config, assets, scene_ids, done, skipped)
+    return _finish(out, config, job.assets, scene_ids, done, skipped)
 
 
 def _finish(
