@@ -44,7 +44,7 @@ from scene3d.placement import (
 from scene3d.render import Lighting, RenderedObject, Renderer, render_objects
 from scene3d.scene import Scene
 from scene3d.sensor import DepthSensor, measure_depth_sensor, simulate_readings
-from scene3d.settings import check_ranges, setting
+from scene3d.settings import check_ranges, nested, setting
 from scene3d.timing import stage
 
 
@@ -75,8 +75,8 @@ class CompositeParams:
             or rejected by the two rules above.
     """
 
-    placement: PlacementParams = setting(factory=PlacementParams)
-    occlusion: OcclusionParams = setting(factory=OcclusionParams)
+    placement: PlacementParams = nested(PlacementParams)
+    occlusion: OcclusionParams = nested(OcclusionParams)
     lighting_intensity: float = setting(2.5, low=0.0, high=100.0)
     colour_match: float = setting(
         0.3, low=0.0, high=1.0, help="tint objects towards the scene's light around them, 0 (off) to 1"

@@ -13,6 +13,7 @@ import functools
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import cv2
 import numpy as np
@@ -569,25 +570,24 @@ def choose_rest(asset: ObjectAsset, rng: np.random.Generator, upright_probabilit
     return poses[1 + int(rng.choice(len(weights), p=weights / weights.sum()))]
 
 
-def cylinders_meet(
-    surface: PlaneCoordinates,
-    base_m: np.ndarray,
-    radius_m: float,
-    height_m: float,
-    other_base_m: np.ndarray,
-    other_radius_m: float,
-    other_height_m: float,
-    margin_m: float,
-) -> bool:
-    """Whether an upright cylinder (``radius_m``, ``height_m``) standing on ``surface`` at
-    ``base_m`` meets another standing at ``other_base_m`` (on the same surface or another
-    level one), each kept ``margin_m`` apart; heights along the surface's normal, metres."""
-    rise = float(surface.height_m(other_base_m))
-    if rise >= height_m + margin_m or rise + other_height_m <= -margin_m:
+class Cylinder(NamedTuple):
+    """An upright cylinder standing on a level surface: its base centre (3,) in the camera (or
+    world) frame, its radius and height, metres."""
+
+    base_m: np.ndarray
+    radius_m: float
+    height_m: float
+
+
+def cylinders_meet(surface: PlaneCoordinates, one: Cylinder, other: Cylinder, margin_m: float) -> bool:
+    """Whether ``one``, standing on ``surface``, meets ``other`` (standing on the same surface or
+    another level one), each kept ``margin_m`` apart; heights along the surface's normal."""
+    rise = float(surface.height_m(other.base_m))
+    if rise >= one.height_m + margin_m or rise + other.height_m <= -margin_m:
         return False
-    across = other_base_m - base_m
+    across = other.base_m - one.base_m
     across = across - (across @ surface.normal) * surface.normal
-    return bool(np.linalg.norm(across) < radius_m + other_radius_m + margin_m)
+    return bool(np.linalg.norm(across) < one.radius_m + other.radius_m + margin_m)
 
 
 def place_asset(
@@ -655,12 +655,12 @@ def place_asset(
         if any(
             cylinders_meet(
                 surface,
-                base,
-                reach,
-                standing.height_m,
-                space.surfaces[other.surface_index].from_plane_uv(other.base_uv_m),
-                other.footprint_radius_m,
-                other.height_m,
+                Cylinder(base, reach, standing.height_m),
+                Cylinder(
+                    space.surfaces[other.surface_index].from_plane_uv(other.base_uv_m),
+                    other.footprint_radius_m,
+                    other.height_m,
+                ),
                 params.margin_m,
             )
             for other in placed

@@ -62,7 +62,7 @@ from scene3d.geometry import (
 )
 from scene3d.objects import ObjectAsset
 from scene3d.pipeline import CompositeParams, Compositor, PreparedScene, visible_instance_map
-from scene3d.placement import Placement, choose_rest, cylinders_meet, disc_points, upright_pose
+from scene3d.placement import Cylinder, Placement, choose_rest, cylinders_meet, disc_points, upright_pose
 from scene3d.render import Lighting, Renderer, render_objects
 from scene3d.scene import Scene
 from scene3d.sensor import DepthSensor, measure_depth_sensor, reading_tolerance_m
@@ -392,12 +392,12 @@ def place_in_world(
             if any(
                 cylinders_meet(
                     surface,
-                    base,
-                    radius,
-                    rest.height_m,
-                    targets[other.surface_index].from_plane_uv(other.base_uv_m),
-                    other.footprint_radius_m,
-                    other.height_m,
+                    Cylinder(base, radius, rest.height_m),
+                    Cylinder(
+                        targets[other.surface_index].from_plane_uv(other.base_uv_m),
+                        other.footprint_radius_m,
+                        other.height_m,
+                    ),
                     rules.margin_m,
                 )
                 for other in placed

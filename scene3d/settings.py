@@ -9,7 +9,7 @@ names the file and the key in a one-line InputError.
 A field made with :func:`setting` also carries what a user sees of it: its help line and the
 range or choices of its values. :func:`check_ranges` holds a record (and the records nested in
 it) to those ranges, and :func:`user_settings` lists the fields a command line offers, so a
-setting is declared once, where its stage reads it (see scene3d.cli.settings).
+setting is declared once, where its stage reads it (see scene3d.cli.options).
 """
 
 from __future__ import annotations
@@ -27,34 +27,28 @@ from scene3d.errors import InputError, excerpt, key_text
 
 T = TypeVar("T")
 
-_NOT_GIVEN: Any = dataclasses.MISSING
-
-
 def setting(
-    default: Any = _NOT_GIVEN,
+    default: Any,
     *,
     help: str = "",
     low: float | None = None,
     high: float | None = None,
     choices: tuple[str, ...] | None = None,
-    factory: Any = _NOT_GIVEN,
-    option_prefix: str = "",
     frames_only: bool = False,
 ) -> Any:
-    """A settings field: its default (or ``factory``), the inclusive range ``low``-``high`` of a
-    number or the ``choices`` of a string, and ``help``: a setting with help is offered on the
-    command line (as ``--name`` with underscores as dashes, ``--no-name`` for a flag that is on
-    by default), one without is set in job files only. A nested record's ``option_prefix`` goes
-    before the options of its settings (``paste`` -> ``--paste-max-overlap``). ``frames_only``:
-    the setting means nothing in a video, whose objects stand in its world (``sequence`` leaves
-    it out)."""
-    metadata = {
-        "help": help, "low": low, "high": high, "choices": choices, "option_prefix": option_prefix,
-        "frames_only": frames_only,
-    }  # fmt: skip
-    if factory is not _NOT_GIVEN:
-        return dataclasses.field(default_factory=factory, metadata=metadata)
+    """A settings field: its default, the inclusive range ``low``-``high`` of a number or the
+    ``choices`` of a string, and ``help``: a setting with help is offered on the command line
+    (as ``--name`` with underscores as dashes, ``--no-name`` for a flag that is on by default),
+    one without is set in job files only. ``frames_only``: the setting means nothing in a video,
+    whose objects stand in its world (``sequence`` leaves it out)."""
+    metadata = {"help": help, "low": low, "high": high, "choices": choices, "frames_only": frames_only}
     return dataclasses.field(default=default, metadata=metadata)
+
+
+def nested(cls: type, option_prefix: str = "") -> Any:
+    """A field holding the settings record ``cls`` (its defaults unless given). ``option_prefix``
+    goes before the command-line options of its settings (``paste`` -> ``--paste-max-overlap``)."""
+    return dataclasses.field(default_factory=cls, metadata={"option_prefix": option_prefix})
 
 
 @dataclasses.dataclass(frozen=True)

@@ -138,7 +138,7 @@ def download(url: str, target: Path, progress: bool | None = None, timeout_s: fl
             )
         total = _total_size(response)
         have = have if resumed else 0
-        _store(url, response, partial, "ab" if resumed else "wb", have, total, progress, timeout_s)
+        _store(url, response, partial, have, total, progress, timeout_s)
     size = partial.stat().st_size
     if total is not None and size != total:
         raise InputError(partial, f"has {size} of {total} bytes; run the same command to resume")
@@ -155,19 +155,19 @@ def _store(
     url: str,
     response,
     partial: Path,
-    mode: str,
     have: int,
     total: int | None,
     progress: bool,
     timeout_s: float = DEFAULT_TIMEOUT_S,
 ) -> None:
-    """Append (or write) the response body to ``partial``, never past ``total`` bytes in all
+    """Append the response body to the ``have`` bytes of ``partial`` (or write it anew when
+    ``have`` is 0), never past ``total`` bytes in all
     (:data:`MAX_UNDECLARED_BYTES` when the reply declares no size). A failed write removes
     ``partial`` (JobError); a failed or stalled read keeps it (InputError: resume)."""
     limit = MAX_UNDECLARED_BYTES if total is None else total
     read = getattr(response, "read1", response.read)  # what has arrived: a stall keeps it
     try:
-        handle = open(partial, mode)  # noqa: SIM115 (closed by the with below)
+        handle = open(partial, "ab" if have else "wb")  # noqa: SIM115 (closed by the with below)
     except OSError as error:
         raise JobError(partial, f"cannot write: {one_line(error.strerror or str(error), 100)}") from None
     bar = tqdm(total=total, initial=have, unit="B", unit_scale=True, disable=not progress, file=sys.stderr)

@@ -53,7 +53,7 @@ from scene3d.objects import ObjectAsset
 from scene3d.pipeline import CompositeParams, Compositor, PreparedScene
 from scene3d.render import PyrenderRenderer
 from scene3d.scene import Scene
-from scene3d.settings import check_ranges, from_mapping, plain, setting
+from scene3d.settings import check_ranges, from_mapping, nested, plain, setting
 from scene3d.timing import stage
 from scene3d.writers.dataset import (
     FORMATS,
@@ -107,8 +107,8 @@ class JobConfig:
     method: str = setting(
         "3d", help="3d (the compositor) or a 2D baseline variant such as SP-BL-SS (see `compare`)"
     )
-    composite: CompositeParams = setting(factory=CompositeParams)
-    paste: PasteParams = setting(factory=PasteParams, option_prefix="paste")
+    composite: CompositeParams = nested(CompositeParams)
+    paste: PasteParams = nested(PasteParams, option_prefix="paste")
 
     def __post_init__(self) -> None:
         for name in ("scenes", "assets", "formats"):

@@ -42,8 +42,6 @@ from scene3d.render import PyrenderRenderer
 from scene3d.sequence import (
     PreparedSequence,
     Sequence,
-    SequenceWorld,
-    WorldObject,
     analyse_sequence,
     frame_composite,
     place_in_world,
@@ -51,7 +49,7 @@ from scene3d.sequence import (
     sequence_look,
     with_poses,
 )
-from scene3d.settings import check_ranges, plain, setting
+from scene3d.settings import check_ranges, nested, plain, setting
 from scene3d.writers.dataset import (
     DatasetSpec,
     EncodedImage,
@@ -113,7 +111,7 @@ class SequenceConfig:
         help="intrinsics of sequences without their own (TUM's sensors; default the PrimeSense one)",
     )  # fmt: skip
     previews: bool = setting(True, help="write the track pictures and the preview video")
-    composite: CompositeParams = setting(factory=CompositeParams)
+    composite: CompositeParams = nested(CompositeParams)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "assets", tuple(self.assets))
@@ -232,22 +230,21 @@ def run_sequence(
                 residuals[encoded.index] = frame_residuals
         finally:
             engine.close()
-        summary = _finish(staging, config, sequence, trajectory, world, objects, assets, spec, residuals)
+        summary = _finish(staging, config, video, trajectory, assets, spec, residuals)
     return summary
 
 
 def _finish(
     folder: Path,
     config: SequenceConfig,
-    sequence: Sequence,
+    video: PreparedSequence,
     trajectory: np.ndarray | None,
-    world: SequenceWorld,
-    objects: list[WorldObject],
     assets: list,
     spec: DatasetSpec,
     residuals: list[list[float | None]],
 ) -> dict:
     """The whole-dataset files of a finished sequence (see the module docstring)."""
+    sequence, world, objects = video.sequence, video.world, video.objects
     records = RecordFiles(folder, len(sequence.frames))
     finish_dataset(
         folder, records, spec, assets, f"scene3d {__version__}: {sequence.sequence_id} with objects inserted"
