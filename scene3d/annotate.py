@@ -12,6 +12,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+MIN_VISIB_FRACT = 0.1
+"""The one visibility rule: an object less visible than this share is neither required nor
+penalised when scored (BOP's 2D detection rule; written as ``ignore`` and ``iscrowd`` in COCO,
+read so from BOP test sets), and the compositor re-draws such objects by default
+(CompositeParams.min_visible)."""
+
 
 @dataclass(frozen=True, eq=False)
 class Annotation:

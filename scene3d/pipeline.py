@@ -7,12 +7,13 @@ state reused across images; a Compositor makes the images. Nothing here touches 
 
 from __future__ import annotations
 
+import dataclasses
 from collections import Counter
 from dataclasses import dataclass
 
 import numpy as np
 
-from scene3d.annotate import Annotation, annotate, overlap_share
+from scene3d.annotate import MIN_VISIB_FRACT, annotate, overlap_share
 from scene3d.appearance import (
     BlurNoiseParams,
     BlurNoiseProfile,
@@ -98,7 +99,11 @@ class CompositeParams:
         "rendering time on a software renderer; the feathered blend softens edges either way)",
     )  # fmt: skip
     min_visible: float = setting(
-        0.1, low=0.0, high=1.0, help="re-draw objects less visible than this share", frames_only=True
+        MIN_VISIB_FRACT,
+        low=0.0,
+        high=1.0,
+        help="re-draw objects less visible than this share",
+        frames_only=True,
     )
     max_overlap: float | None = setting(
         None, low=0.0, high=1.0, help="the RSS 2017 occlusion cap: at most this overlap between two "
@@ -130,7 +135,7 @@ class PreparedScene:
     Attributes:
         scene: the background.
         geometry: its gravity and support surfaces; None for a frame of a video, whose objects
-            stand in the world (scene3d.sequence).
+            stand in the world (scene3d.world).
         space: where objects may stand (over the geometry's target surfaces); None for a frame
             of a video.
         occlusion: the scene depth objects are z-tested against.
@@ -211,17 +216,6 @@ class _Draw:
         return self.assets[int(rng.integers(len(self.assets)))]
 
 
-@dataclass(frozen=True, eq=False)
-class ComposedImage:
-    """Rendered objects put into a background: colour (H, W, 3) uint8, the exclusive instance map
-    (H, W) int32 (object k at k + 1), depth (H, W) float32 metres, and the annotations."""
-
-    rgb: np.ndarray
-    instances: np.ndarray
-    depth_m: np.ndarray
-    annotations: tuple[Annotation, ...]
-
-
 class Compositor:
     """Makes composites under one CompositeParams with one renderer (scene -> placement ->
     render -> compose -> annotate).
@@ -264,17 +258,9 @@ class Compositor:
             background = contact_shadowed(
                 scene.rgb, prepared.space, [o.placement for o in objects], params.shadow_params
             )
-            composed = self.compose(prepared, objects, background, rng)
-            return Composite(
-                scene.scene_id,
-                scene.intrinsics,
-                composed.rgb,
-                composed.instances,
-                composed.depth_m,
-                tuple(o.placement for o in objects),
-                composed.annotations,
-                reason,
-                dict(sorted(refusals.items())),
+            composite = self.compose(prepared, objects, background, rng)
+            return dataclasses.replace(
+                composite, shortfall_reason=reason, placement_refusals=dict(sorted(refusals.items()))
             )
 
     def _accepted(
@@ -346,10 +332,11 @@ class Compositor:
         background_rgb: np.ndarray,
         rng: np.random.Generator,
         gains: list[np.ndarray | None] | None = None,
-    ) -> ComposedImage:
+    ) -> Composite:
         """The compose stage: visibility against the scene's depth, colour matched (with ``gains``
         where given, else measured here; see scene3d.appearance.colour_gains), blur and noise,
-        blending into ``background_rgb``, the depth as the sensor reads it, and the annotations."""
+        blending into ``background_rgb``, the depth as the sensor reads it, and the annotations:
+        the Composite of ``objects`` (no shortfall, no refusals)."""
         scene, params = prepared.scene, self.params
         instances = visible_instance_map(prepared.occlusion, objects)
         layers = [o.layer for o in objects]
@@ -370,6 +357,13 @@ class Compositor:
             [(p.asset.name, p.asset.category) for p in placements],
             [p.pose for p in placements],
         )
-        return ComposedImage(
-            self.blender.blend(background_rgb, layers, instances), instances, depth, tuple(annotations)
+        return Composite(
+            scene.scene_id,
+            scene.intrinsics,
+            self.blender.blend(background_rgb, layers, instances),
+            instances,
+            depth,
+            tuple(placements),
+            tuple(annotations),
+            None,
         )

@@ -27,6 +27,7 @@ from scene3d.errors import InputError, excerpt, key_text
 
 T = TypeVar("T")
 
+
 def setting(
     default: Any,
     *,

@@ -4,8 +4,15 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 from pycocotools import mask as mask_utils
 
-from scene3d.annotate import annotate, paste_window, silhouette, tight_box, visibility_fraction
-from scene3d.writers.coco import MIN_VISIB_FRACT, coco_annotation, encode_rle
+from scene3d.annotate import (
+    MIN_VISIB_FRACT,
+    annotate,
+    paste_window,
+    silhouette,
+    tight_box,
+    visibility_fraction,
+)
+from scene3d.writers.coco import coco_annotation, encode_rle
 
 
 @given(hnp.arrays(bool, (9, 13)))

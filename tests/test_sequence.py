@@ -25,7 +25,10 @@ from scene3d.io.sequences import (
 from scene3d.io.tum import PRIMESENSE_DEFAULT
 from scene3d.jobs.sequence import SequenceConfig, pose_errors, run_sequence
 from scene3d.pipeline import CompositeParams, Compositor
-from scene3d.sequence import (
+from scene3d.synth.demo_rooms import kitchen_spec
+from scene3d.synth.rooms import OBJECT, CameraPose, Part, build_raycaster, camera_path, cast
+from scene3d.synth.video import room_video
+from scene3d.world import (
     FrameInMemory,
     PreparedSequence,
     Sequence,
@@ -37,9 +40,8 @@ from scene3d.sequence import (
     sequence_look,
     with_poses,
 )
-from scene3d.synth.demo_rooms import kitchen_spec
-from scene3d.synth.rooms import OBJECT, CameraPose, Part, build_raycaster, camera_path, cast
-from scene3d.synth.video import room_video
+
+from tests_support import run_cli
 
 HALF_NYU = Intrinsics(259.43, 259.735, 162.79, 126.87, 320, 240)
 PATH = camera_path(
@@ -190,6 +192,30 @@ def test_a_sequence_folder_gives_the_same_bytes_with_one_and_two_workers(
     assert set(scene_camera["3"]) == {"cam_K", "depth_scale", "cam_R_w2c", "cam_t_w2c"}
 
 
+def test_a_sequence_composites_with_the_settings_place_takes(kitchen_video, tmp_path: Path, capsys) -> None:
+    """``--blend poisson --shadow 0`` change a sequence's pixels as they change place's, and
+    nothing of where the objects stand or what is annotated."""
+    frames, poses = kitchen_video
+    walk = tmp_path / "walk"
+    write_sequence_folder("kitchen_walk", frames[:4], poses[:4], walk)
+    base = ["sequence", "--scene", str(walk), "--assets", "soda_can,mug", "--per-image", "3"]
+    base += ["--keyframe-step", "3", "--no-previews"]
+    assert run_cli(capsys, *base, "--out", str(tmp_path / "plain"))[0] == 0
+    assert (
+        run_cli(capsys, *base, "--blend", "poisson", "--shadow", "0", "--out", str(tmp_path / "set"))[0] == 0
+    )
+    plain, changed = tmp_path / "plain", tmp_path / "set"
+    assert (plain / "coco.json").read_bytes() == (changed / "coco.json").read_bytes()
+    config = json.loads((changed / "manifest.json").read_text())["config"]["composite"]
+    assert (config["blend"], config["shadow"]) == ("poisson", 0.0)
+    annotated = {a["image_id"] for a in json.loads((plain / "coco.json").read_text())["annotations"]}
+    images = sorted((plain / "images").iterdir())
+    assert annotated and len(images) == 4
+    for index, image in enumerate(images):
+        same = image.read_bytes() == (changed / "images" / image.name).read_bytes()
+        assert same == (index not in annotated), image.name
+
+
 def test_objects_on_the_real_icl_floor_stay_on_it_in_every_frame(realdata, tmp_path: Path) -> None:
     folder = str(realdata / "sequences" / "icl_livingroom")
     config = SequenceConfig(
@@ -215,7 +241,6 @@ def test_objects_on_the_real_icl_floor_stay_on_it_in_every_frame(realdata, tmp_p
 def test_the_sequence_command_with_odometry_reports_drift_and_pose_error(
     realdata, tmp_path: Path, capsys
 ) -> None:
-    from tests_support import run_cli
 
     folder = realdata / "sequences" / "icl_livingroom"
     options = [
@@ -280,7 +305,6 @@ def short_walk(tmp_path_factory) -> tuple[Path, np.ndarray]:
 
 
 def test_a_trajectory_not_named_log_is_used_not_the_folders_own(short_walk, tmp_path: Path, capsys) -> None:
-    from tests_support import run_cli
 
     folder, poses = short_walk
     given = write_log(tmp_path / "poses.txt", WORLD_SHIFT @ poses)
@@ -340,7 +364,6 @@ def test_a_tum_trajectory_on_a_redwood_folder_gives_one_pose_per_frame(short_wal
 def test_a_trajectory_that_is_no_trajectory_is_one_line(
     short_walk, tmp_path: Path, capsys, content: str, reason: str
 ) -> None:
-    from tests_support import run_cli
 
     folder, _ = short_walk
     given = tmp_path / "poses.txt"

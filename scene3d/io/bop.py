@@ -48,12 +48,11 @@ from pathlib import Path
 
 from PIL import Image, UnidentifiedImageError
 
+from scene3d.annotate import MIN_VISIB_FRACT
 from scene3d.errors import InputError, excerpt, key_text
 from scene3d.io.files import json_bytes, read_json, read_json_object, read_limited, write_member
 from scene3d.io.images import MAX_IMAGE_BYTES, check_pixels
 
-MIN_VISIB_FRACT = 0.1
-"""Objects less visible than this are ignore regions (BOP's 2D detection rule)."""
 IMAGE_ID_STRIDE = 1_000_000
 """A COCO image id is scene number * IMAGE_ID_STRIDE + BOP image id."""
 TARGETS_FILE = "test_targets_bop19.json"

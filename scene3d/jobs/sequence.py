@@ -39,7 +39,7 @@ from scene3d.jobs.engines import make_engine
 from scene3d.jobs.generate import MAX_OBJECTS_PER_IMAGE
 from scene3d.pipeline import CompositeParams, Compositor
 from scene3d.render import PyrenderRenderer
-from scene3d.sequence import (
+from scene3d.world import (
     PreparedSequence,
     Sequence,
     analyse_sequence,

@@ -1,6 +1,6 @@
 """Videos of the procedural rooms: a camera moving along a known path, frames made fast.
 
-For tests and benchmarks of scene3d.sequence: every frame is :func:`scene3d.synth.rooms.quick_frame`
+For tests and benchmarks of scene3d.world: every frame is :func:`scene3d.synth.rooms.quick_frame`
 of the room from one pose of the path, with the true gravity, and the poses are exact.
 """
 

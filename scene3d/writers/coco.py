@@ -52,10 +52,6 @@ def encode_rle(mask: np.ndarray, box_xywh: tuple[int, int, int, int] | None = No
     return {"size": [int(v) for v in rle["size"]], "counts": rle["counts"].decode("ascii")}
 
 
-MIN_VISIB_FRACT = 0.1
-"""Objects less visible than this are flagged ``ignore`` and ``iscrowd`` (bop_toolkit's COCO convention)."""
-
-
 def coco_annotation(
     annotation: Annotation, annotation_id: int, image_id: int, category_id: int, min_visib_fract: float
 ) -> dict:

@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from scene3d.annotate import MIN_VISIB_FRACT
 from scene3d.composite import Composite
 from scene3d.errors import InputError
 from scene3d.io.files import file_sha256, json_bytes, member_path, read_json, sha256_hex, write_member
@@ -34,7 +35,7 @@ from scene3d.io.images import encode_jpeg, encode_png
 from scene3d.objects import ObjectAsset
 from scene3d.reports.preview import draw_preview
 from scene3d.writers import bop
-from scene3d.writers.coco import MIN_VISIB_FRACT, coco_annotation, coco_image, coco_json_chunks
+from scene3d.writers.coco import coco_annotation, coco_image, coco_json_chunks
 from scene3d.writers.voc import voc_xml
 from scene3d.writers.yolo import yolo_data_yaml, yolo_labels
 

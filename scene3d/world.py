@@ -14,7 +14,10 @@ A :class:`Sequence` is frames (each read when needed) with one world-from-camera
    (of any keyframe) above it up to the object's height, no other object's cylinder met, a
    stable resting pose (upright or lying), seen within the plane-fitting range from some frame.
 3. :func:`frame_composite`: every frame renders the objects from its pose, z-tested against its
-   own depth with the hole policy; appearance is fixed per sequence (each object's colour gains
+   own depth, and is composited by the sequence's Compositor, under the same CompositeParams as
+   single images (hole policy, blend, colour match, shadow darkness, blur and noise, sensor
+   depth; the draw rules of single images, positions, visibility and overlap caps, do not
+   apply to objects standing in a world); appearance is fixed per sequence (each object's colour gains
    measured once, on the keyframe that shows it best; the background's blur and noise level and
    the depth sensor measured on the first keyframe), and the contact shadows fall on the world
    surface. Annotations carry the object's number as ``track_id`` in every frame; an object out
@@ -568,17 +571,8 @@ def frame_composite(
     occlusion = occlusion_reference(scene.depth_m, params.occlusion)
     frame = PreparedScene(scene, None, None, occlusion, look.blur_noise, look.depth_sensor)
     light = world_shadow_light(scene, camera_from_world, objects, world.targets, params.shadow_params)
-    composed = compositor.compose(frame, rendered, shadowed(scene.rgb, light), rng, list(look.gains))
-    composite = Composite(
-        sequence.sequence_id,
-        scene.intrinsics,
-        composed.rgb,
-        composed.instances,
-        composed.depth_m,
-        tuple(r.placement for r in rendered),
-        composed.annotations,
-        None,
-    )
+    composite = compositor.compose(frame, rendered, shadowed(scene.rgb, light), rng, list(look.gains))
+    composite = replace(composite, scene_id=sequence.sequence_id)
     return composite, base_residuals_m(scene, pose, objects, world.targets)
 
 
