@@ -13,6 +13,7 @@ plane y = room depth. Output is deterministic: the same bytes on every run.
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -65,29 +66,47 @@ GENERATOR = "tools/make_demo_scene.py"
 # Furniture makers (world metres). Each returns the parts of one piece, in a fixed order.
 
 
-def legged_table(
-    name: str,
-    centre: tuple[float, float],
-    size: tuple[float, float],
-    top_z: float,
-    label: int,
-    top_material: str,
-    frame_material: str,
-    top_thickness: float = 0.045,
-    leg: float = 0.06,
-    inset: float = 0.05,
-    apron: float = 0.12,
-    shelf: tuple[float, float] | None = None,
-) -> list[Part]:
-    """A table: top slab (``top_z`` = top surface), four square legs, an apron box and an optional shelf.
+@dataclass(frozen=True)
+class TableSpec:
+    """What :func:`legged_table` builds: a top slab on four square legs, an apron and an optional shelf.
 
-    ``size`` is the top's (x, y) extent; legs of side ``leg`` stand ``inset`` in from its corners; the
-    apron is ``apron`` deep under the top; ``shelf`` = (bottom, top) heights of a low shelf.
+    Attributes:
+        centre: the top's centre (world x, y), metres.
+        size: the top's (x, y) extent, metres.
+        top_z: height of the top surface, metres.
+        label: NYU label id of every part.
+        top_material: material of the top slab and the shelf.
+        frame_material: material of the legs and the apron.
+        top_thickness: thickness of the top slab, metres.
+        leg: side of the square legs, metres.
+        inset: how far the legs stand in from the top's corners, metres.
+        apron: depth of the apron box under the top, metres.
+        shelf: (bottom, top) heights of a low shelf between the legs, metres; None for no shelf.
     """
-    (cx, cy), (sx, sy) = centre, size
+
+    centre: tuple[float, float]
+    size: tuple[float, float]
+    top_z: float
+    label: int
+    top_material: str
+    frame_material: str
+    top_thickness: float = 0.045
+    leg: float = 0.06
+    inset: float = 0.05
+    apron: float = 0.12
+    shelf: tuple[float, float] | None = None
+
+
+def legged_table(name: str, spec: TableSpec) -> list[Part]:
+    """A table as ``spec`` describes it: top slab, four legs, apron box and the optional shelf.
+
+    Parts are named ``{name}_top``, ``{name}_leg_0`` .. ``_3``, ``{name}_apron`` and ``{name}_shelf``.
+    """
+    (cx, cy), (sx, sy), leg, inset = spec.centre, spec.size, spec.leg, spec.inset
     x0, x1, y0, y1 = cx - sx / 2, cx + sx / 2, cy - sy / 2, cy + sy / 2
-    top_bottom = top_z - top_thickness
-    parts = [Part(f"{name}_top", label, top_material, *box((x0, y0, top_bottom), (x1, y1, top_z)))]
+    top_bottom = spec.top_z - spec.top_thickness
+    top = box((x0, y0, top_bottom), (x1, y1, spec.top_z))
+    parts = [Part(f"{name}_top", spec.label, spec.top_material, *top)]
     for i, (lx, ly) in enumerate(
         [
             (x0 + inset, y0 + inset),
@@ -99,45 +118,59 @@ def legged_table(
         parts.append(
             Part(
                 f"{name}_leg_{i}",
-                label,
-                frame_material,
+                spec.label,
+                spec.frame_material,
                 *box((lx, ly, 0.0), (lx + leg, ly + leg, top_bottom)),
             )
         )
     apron_box = (
-        (x0 + inset + 0.01, y0 + inset + 0.01, top_bottom - apron),
+        (x0 + inset + 0.01, y0 + inset + 0.01, top_bottom - spec.apron),
         (x1 - inset - 0.01, y1 - inset - 0.01, top_bottom),
     )
-    parts.append(Part(f"{name}_apron", label, frame_material, *box(*apron_box)))
-    if shelf is not None:
+    parts.append(Part(f"{name}_apron", spec.label, spec.frame_material, *box(*apron_box)))
+    if spec.shelf is not None:
         shelf_box = (
-            (x0 + inset + 0.01, y0 + inset + 0.01, shelf[0]),
-            (x1 - inset - 0.01, y1 - inset - 0.01, shelf[1]),
+            (x0 + inset + 0.01, y0 + inset + 0.01, spec.shelf[0]),
+            (x1 - inset - 0.01, y1 - inset - 0.01, spec.shelf[1]),
         )
-        parts.append(Part(f"{name}_shelf", label, top_material, *box(*shelf_box)))
+        parts.append(Part(f"{name}_shelf", spec.label, spec.top_material, *box(*shelf_box)))
     return parts
 
 
-def base_run(
-    name: str,
-    x_range: tuple[float, float],
-    back_y: float,
-    depth: float,
-    top_z: float,
-    top_thickness: float,
-    body_material: str,
-    top_material: str,
-    top_label: int,
-    setback: float = 0.025,
-    plinth: tuple[float, float] = (0.10, 0.06),
-) -> list[Part]:
-    """A run of base cabinets against a wall at y = ``back_y``: plinth, door carcass and top slab.
+@dataclass(frozen=True)
+class CabinetRun:
+    """What :func:`base_run` builds: a run of base cabinets against the wall y = ``back_y``.
 
-    The carcass front is ``setback`` behind the slab front; ``plinth`` = (height, setback) in metres.
+    Attributes:
+        x_range: (x0, x1) extent of the run along the wall, metres.
+        back_y: the wall's plane y, metres.
+        depth: depth of the top slab from the wall, metres.
+        top_z: height of the top surface, metres.
+        top_thickness: thickness of the top slab, metres.
+        body_material: material of the door carcass.
+        top_material: material of the top slab.
+        top_label: NYU label id of the top slab (plinth and carcass are CABINET).
+        setback: how far the carcass front stands behind the slab front, metres.
+        plinth: (height, setback behind the slab front) of the plinth, metres.
     """
-    (x0, x1), front = x_range, back_y - depth
-    slab_bottom = top_z - top_thickness
-    plinth_height, plinth_setback = plinth
+
+    x_range: tuple[float, float]
+    back_y: float
+    depth: float
+    top_z: float
+    top_thickness: float
+    body_material: str
+    top_material: str
+    top_label: int
+    setback: float = 0.025
+    plinth: tuple[float, float] = (0.10, 0.06)
+
+
+def base_run(name: str, run: CabinetRun) -> list[Part]:
+    """The cabinet run ``run`` describes: ``{name}_plinth``, ``{name}_cabinets`` (doors), ``{name}_top``."""
+    (x0, x1), back_y = run.x_range, run.back_y
+    front, slab_bottom = back_y - run.depth, run.top_z - run.top_thickness
+    plinth_height, plinth_setback = run.plinth
     return [
         Part(
             f"{name}_plinth",
@@ -148,10 +181,15 @@ def base_run(
         Part(
             f"{name}_cabinets",
             CABINET,
-            body_material,
-            *box((x0, front + setback, plinth_height), (x1, back_y, slab_bottom)),
+            run.body_material,
+            *box((x0, front + run.setback, plinth_height), (x1, back_y, slab_bottom)),
         ),
-        Part(f"{name}_top", top_label, top_material, *box((x0, front, slab_bottom), (x1, back_y, top_z))),
+        Part(
+            f"{name}_top",
+            run.top_label,
+            run.top_material,
+            *box((x0, front, slab_bottom), (x1, back_y, run.top_z)),
+        ),
     ]
 
 
@@ -264,24 +302,41 @@ def office_chair(name: str, centre: tuple[float, float], yaw_deg: float) -> list
     return turned(parts, yaw_deg, centre)
 
 
-def shelving_unit(
-    name: str,
-    x_range: tuple[float, float],
-    back_y: float,
-    depth: float,
-    board_tops: list[float],
-    height: float,
-    frame_label: int,
-    board_label: int,
-    material: str,
-    thickness: float = 0.025,
-) -> list[Part]:
-    """A bookcase against the wall y = ``back_y``: two sides, back panel, kick plate, boards and top.
+@dataclass(frozen=True)
+class ShelvingSpec:
+    """What :func:`shelving_unit` builds: a bookcase against the wall y = ``back_y``.
 
-    ``board_tops`` are the heights (metres) of the boards' top faces between the sides; the top panel's
-    top is at ``height``. Boards and top carry ``board_label``, the rest ``frame_label``.
+    Attributes:
+        x_range: (x0, x1) outer extent of the unit along the wall, metres.
+        back_y: the wall's plane y, metres.
+        depth: depth of the unit from the wall, metres.
+        board_tops: heights of the boards' top faces between the sides, bottom first, metres.
+        height: height of the top panel's top face, metres.
+        frame_label: NYU label id of the sides, back panel and kick plate.
+        board_label: NYU label id of the boards and the top panel.
+        material: material of every panel.
+        thickness: thickness of the sides, boards and top panel, metres.
     """
-    (x0, x1), front, t = x_range, back_y - depth, thickness
+
+    x_range: tuple[float, float]
+    back_y: float
+    depth: float
+    board_tops: tuple[float, ...]
+    height: float
+    frame_label: int
+    board_label: int
+    material: str
+    thickness: float = 0.025
+
+
+def shelving_unit(name: str, unit: ShelvingSpec) -> list[Part]:
+    """The bookcase ``unit`` describes: two sides, back panel, kick plate, top and boards, in that order.
+
+    Boards are named ``{name}_board_0`` (lowest) upwards.
+    """
+    (x0, x1), back_y, t = unit.x_range, unit.back_y, unit.thickness
+    front, height, board_tops = back_y - unit.depth, unit.height, unit.board_tops
+    frame_label, board_label, material = unit.frame_label, unit.board_label, unit.material
     parts = [
         Part(f"{name}_side_left", frame_label, material, *box((x0, front, 0.0), (x0 + t, back_y, height))),
         Part(f"{name}_side_right", frame_label, material, *box((x1 - t, front, 0.0), (x1, back_y, height))),
@@ -564,16 +619,18 @@ def kitchen_parts() -> list[Part]:
         *room_shell(w, d, ROOM_HEIGHT, "floor_tiles", "wall"),
         *base_run(
             "counter",
-            (0.0, w),
-            d,
-            COUNTER_DEPTH,
-            COUNTER_TOP,
-            WORKTOP_THICKNESS,
-            "base_doors",
-            "stone",
-            COUNTER,
-            CABINET_SETBACK,
-            (PLINTH_HEIGHT, PLINTH_SETBACK),
+            CabinetRun(
+                x_range=(0.0, w),
+                back_y=d,
+                depth=COUNTER_DEPTH,
+                top_z=COUNTER_TOP,
+                top_thickness=WORKTOP_THICKNESS,
+                body_material="base_doors",
+                top_material="stone",
+                top_label=COUNTER,
+                setback=CABINET_SETBACK,
+                plinth=(PLINTH_HEIGHT, PLINTH_SETBACK),
+            ),
         ),
         Part(
             "wall_cabinets",
@@ -582,7 +639,16 @@ def kitchen_parts() -> list[Part]:
             *box((0.0, d - UPPER_DEPTH, UPPER_BOTTOM), (w, d, UPPER_TOP)),
         ),
         *legged_table(
-            "island", ISLAND_CENTRE, ISLAND_SIZE, ISLAND_TOP, TABLE, "oak", "navy_paint", shelf=(0.16, 0.19)
+            "island",
+            TableSpec(
+                centre=ISLAND_CENTRE,
+                size=ISLAND_SIZE,
+                top_z=ISLAND_TOP,
+                label=TABLE,
+                top_material="oak",
+                frame_material="navy_paint",
+                shelf=(0.16, 0.19),
+            ),
         ),
         Part("toaster", OBJECT, "steel", *box(*TOASTER)),
         Part(
@@ -647,19 +713,35 @@ def dining_parts() -> list[Part]:
         Part("rug", FLOOR, "dining_rug", *box((rx0, ry0, 0.0), (rx1, ry1, 0.006))),
         *base_run(
             "sideboard",
-            SIDEBOARD_X,
-            d,
-            SIDEBOARD_DEPTH,
-            SIDEBOARD_TOP,
-            0.03,
-            "sideboard_doors",
-            "walnut",
-            COUNTER,
+            CabinetRun(
+                x_range=SIDEBOARD_X,
+                back_y=d,
+                depth=SIDEBOARD_DEPTH,
+                top_z=SIDEBOARD_TOP,
+                top_thickness=0.03,
+                body_material="sideboard_doors",
+                top_material="walnut",
+                top_label=COUNTER,
+            ),
         ),
         Part("print", OBJECT, "dining_art", *box((ax0, d - 0.025, az0), (ax1, d, az1))),
         *table_lamp("sideboard_lamp", (1.45, d - 0.22), SIDEBOARD_TOP, 0.52),
         vase("sideboard_vase", (2.75, d - 0.2), SIDEBOARD_TOP, "white_china", 0.26),
-        *legged_table("table", (cx, cy), (sx, sy), top, TABLE, "walnut", "walnut", 0.035, 0.07, 0.07, 0.09),
+        *legged_table(
+            "table",
+            TableSpec(
+                centre=(cx, cy),
+                size=(sx, sy),
+                top_z=top,
+                label=TABLE,
+                top_material="walnut",
+                frame_material="walnut",
+                top_thickness=0.035,
+                leg=0.07,
+                inset=0.07,
+                apron=0.09,
+            ),
+        ),
     ]
     far, near = cy + sy / 2 + 0.1, cy - sy / 2 - 0.12
     chairs = [
@@ -746,16 +828,18 @@ def office_parts() -> list[Part]:
         *room_shell(w, d, h, "office_carpet", "office_wall"),
         *legged_table(
             "desk",
-            ((x0 + x1) / 2, cy),
-            (x1 - x0, DESK_DEPTH),
-            top,
-            DESK,
-            "birch",
-            "white_laminate",
-            0.03,
-            0.05,
-            0.03,
-            0.06,
+            TableSpec(
+                centre=((x0 + x1) / 2, cy),
+                size=(x1 - x0, DESK_DEPTH),
+                top_z=top,
+                label=DESK,
+                top_material="birch",
+                frame_material="white_laminate",
+                top_thickness=0.03,
+                leg=0.05,
+                inset=0.03,
+                apron=0.06,
+            ),
         ),
         Part(
             "desk_pedestal",
@@ -811,14 +895,16 @@ def office_parts() -> list[Part]:
         *office_chair("chair", (1.22, 1.9), 18.0),
         *shelving_unit(
             "bookcase",
-            BOOKCASE_X,
-            d,
-            BOOKCASE_DEPTH,
-            BOOKCASE_BOARDS,
-            BOOKCASE_HEIGHT,
-            BOOKSHELF,
-            SHELVES,
-            "white_laminate",
+            ShelvingSpec(
+                x_range=BOOKCASE_X,
+                back_y=d,
+                depth=BOOKCASE_DEPTH,
+                board_tops=tuple(BOOKCASE_BOARDS),
+                height=BOOKCASE_HEIGHT,
+                frame_label=BOOKSHELF,
+                board_label=SHELVES,
+                material="white_laminate",
+            ),
         ),
     ]
     front = d - BOOKCASE_DEPTH
@@ -885,7 +971,17 @@ def shelf_parts() -> list[Part]:
     parts = [
         *room_shell(w, d, h, "pale_floorboards", "shelf_wall", right_wall=True),
         *shelving_unit(
-            "shelves", SHELF_X, d, SHELF_DEPTH, SHELF_BOARDS, SHELF_HEIGHT, SHELVES, SHELVES, "oak_veneer"
+            "shelves",
+            ShelvingSpec(
+                x_range=SHELF_X,
+                back_y=d,
+                depth=SHELF_DEPTH,
+                board_tops=tuple(SHELF_BOARDS),
+                height=SHELF_HEIGHT,
+                frame_label=SHELVES,
+                board_label=SHELVES,
+                material="oak_veneer",
+            ),
         ),
         *book_row("books_top", rng, (x0, x0 + 0.55), front, b[3], 0.3),
         *potted_plant("plant_top", (x1 - 0.14, d - 0.17), b[3], 0.8),
@@ -918,17 +1014,19 @@ def shelf_parts() -> list[Part]:
         vase("vase_upper", (x0 + 0.16, d - 0.16), b[4], "teal_glaze", 0.2),
         *legged_table(
             "side_table",
-            (tx, ty),
-            SIDE_TABLE_SIZE,
-            top,
-            TABLE,
-            "walnut",
-            "walnut",
-            0.03,
-            0.045,
-            0.03,
-            0.07,
-            (0.14, 0.16),
+            TableSpec(
+                centre=(tx, ty),
+                size=SIDE_TABLE_SIZE,
+                top_z=top,
+                label=TABLE,
+                top_material="walnut",
+                frame_material="walnut",
+                top_thickness=0.03,
+                leg=0.045,
+                inset=0.03,
+                apron=0.07,
+                shelf=(0.14, 0.16),
+            ),
         ),
         *table_lamp("side_lamp", (tx + 0.08, ty + 0.08), top, 0.48),
         *mug("mug", (tx - 0.12, ty - 0.1), top, "white_china"),
