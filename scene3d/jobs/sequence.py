@@ -39,6 +39,7 @@ from scene3d.jobs.engines import make_engine
 from scene3d.jobs.generate import MAX_OBJECTS_PER_IMAGE
 from scene3d.pipeline import CompositeParams, Compositor
 from scene3d.render import PyrenderRenderer
+from scene3d.settings import check_ranges, nested, plain, setting
 from scene3d.world import (
     PreparedSequence,
     Sequence,
@@ -49,7 +50,6 @@ from scene3d.world import (
     sequence_look,
     with_poses,
 )
-from scene3d.settings import check_ranges, nested, plain, setting
 from scene3d.writers.dataset import (
     DatasetSpec,
     EncodedImage,
