@@ -134,16 +134,6 @@ def visible_instances_against(
     return instances
 
 
-def visible_instances(
-    scene_depth_m: np.ndarray,
-    object_depths_m: list[np.ndarray],
-    params: OcclusionParams,
-    origins_xy: list[tuple[int, int]] | None = None,
-) -> np.ndarray:
-    """visible_instances_against the scene depth (H, W) under ``params``."""
-    return visible_instances_against(occlusion_reference(scene_depth_m, params), object_depths_m, origins_xy)
-
-
 def composite_depth(
     scene_depth_m: np.ndarray,
     instances: np.ndarray,

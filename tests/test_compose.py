@@ -17,9 +17,10 @@ from scene3d.compose import (
     OcclusionParams,
     PoissonBlender,
     composite_depth,
-    visible_instances,
 )
 from scene3d.sensor import fill_depth_holes
+
+from tests_support import visible_instances
 
 
 def test_tolerance_grows_with_depth() -> None:

@@ -5,14 +5,14 @@ from __future__ import annotations
 import numpy as np
 
 from scene3d.annotate import tight_box
-from scene3d.compose import OcclusionParams, visible_instances
+from scene3d.compose import OcclusionParams
 from scene3d.library import soda_can
 from scene3d.placement import Placement
 from scene3d.render import Lighting, render_objects
 from scene3d.scene import Scene
 from scene3d.synth.raycast import box, raycast
 
-from tests_support import NYU, upright_at
+from tests_support import NYU, upright_at, visible_instances
 
 # camera frame, level camera: floor 0.3 m below it, a table box 0.1 m high in front, a wall behind
 FLOOR = box((-3, 0.3, 0.0), (3, 0.4, 5.0))

@@ -20,6 +20,7 @@ import numpy as np
 
 from scene3d.camera import NYU_INTRINSICS
 from scene3d.cli import main
+from scene3d.compose import OcclusionParams, occlusion_reference, visible_instances_against
 from scene3d.composite import Composite
 from scene3d.io.catalog import assets_dir
 from scene3d.pipeline import CompositeParams, Compositor
@@ -37,6 +38,14 @@ def composite_on(
     (the scene prepared afresh, uncached)."""
     compositor = Compositor(renderer, params)
     return compositor.make(compositor.prepare(scene, geometry), assets, count, rng)
+
+
+def visible_instances(
+    scene_depth_m: np.ndarray, object_depths_m: list, params: OcclusionParams, origins_xy: list | None = None
+) -> np.ndarray:
+    """The exclusive instance map (H, W) of object depths against a scene depth, as the compositor
+    z-tests them (scene3d.compose.occlusion_reference, visible_instances_against)."""
+    return visible_instances_against(occlusion_reference(scene_depth_m, params), object_depths_m, origins_xy)
 
 
 def upright_at(base_m: tuple[float, float, float]) -> np.ndarray:
