@@ -13,8 +13,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from scene3d.annotate import mask_region
 from scene3d.compose import Layer, grown
+from scene3d.masks import mask_region
 from scene3d.placement import Placement, PlacementSpace
 
 

@@ -18,7 +18,7 @@ from typing import Protocol
 import cv2
 import numpy as np
 
-from scene3d.annotate import mask_region
+from scene3d.masks import mask_region
 from scene3d.scene import NO_READING
 from scene3d.sensor import fill_depth_holes, reading_tolerance_m
 from scene3d.settings import setting

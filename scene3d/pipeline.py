@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scene3d.annotate import MIN_VISIB_FRACT, annotate, overlap_share
+from scene3d.annotate import MIN_VISIB_FRACT, annotate
 from scene3d.appearance import (
     BlurNoiseParams,
     BlurNoiseProfile,
@@ -35,6 +35,7 @@ from scene3d.compose import (
 )
 from scene3d.composite import Composite
 from scene3d.geometry import SceneGeometry
+from scene3d.masks import overlap_share
 from scene3d.objects import ObjectAsset
 from scene3d.placement import (
     PlacementParams,

@@ -14,9 +14,9 @@ from typing import Protocol
 
 import numpy as np
 
-from scene3d.annotate import Silhouette, canvas_part, silhouette
 from scene3d.camera import Intrinsics
 from scene3d.compose import Layer
+from scene3d.masks import Silhouette, canvas_part, silhouette
 from scene3d.objects import ObjectAsset
 from scene3d.placement import Placement
 

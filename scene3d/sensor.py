@@ -20,8 +20,8 @@ import cv2
 import numpy as np
 from scipy import ndimage
 
-from scene3d.annotate import mask_region
 from scene3d.camera import Intrinsics
+from scene3d.masks import mask_region
 from scene3d.scene import NO_READING
 
 KINECT_BASELINE_M = 0.075

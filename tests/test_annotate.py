@@ -4,14 +4,8 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 from pycocotools import mask as mask_utils
 
-from scene3d.annotate import (
-    MIN_VISIB_FRACT,
-    annotate,
-    paste_window,
-    silhouette,
-    tight_box,
-    visibility_fraction,
-)
+from scene3d.annotate import MIN_VISIB_FRACT, annotate, visibility_fraction
+from scene3d.masks import paste_window, silhouette, tight_box
 from scene3d.writers.coco import coco_annotation, encode_rle
 
 

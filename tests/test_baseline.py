@@ -6,7 +6,6 @@ import cv2
 import numpy as np
 import pytest
 
-from scene3d.annotate import overlap_share, tight_box
 from scene3d.baseline.paste import (
     PAPER_VARIANTS,
     RANDOM_SCALES,
@@ -22,6 +21,7 @@ from scene3d.baseline.paste import (
 )
 from scene3d.errors import InputError
 from scene3d.library import soda_can
+from scene3d.masks import overlap_share, tight_box
 from scene3d.objects import sprite_asset
 from scene3d.scene import Scene
 

@@ -19,7 +19,6 @@ from pycocotools import mask as mask_utils
 from pycocotools.coco import COCO
 from pycocotools.cocoeval import COCOeval
 
-from scene3d.annotate import tight_box
 from scene3d.detection.centernet import STRIDE, decode, focal_loss, make_targets
 from scene3d.detection.data import LabelledObject, draw_transform, load_coco, transform_objects
 from scene3d.detection.evaluate import (
@@ -34,6 +33,7 @@ from scene3d.detection.evaluate import (
 from scene3d.detection.params import AugmentParams, TrainParams
 from scene3d.detection.train import load_model, run_training
 from scene3d.jobs.generate import JobConfig, generate
+from scene3d.masks import tight_box
 
 from tests_support import run_cli
 

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from scene3d.annotate import tight_box
 from scene3d.compose import OcclusionParams
 from scene3d.library import soda_can
+from scene3d.masks import tight_box
 from scene3d.placement import Placement
 from scene3d.render import Lighting, render_objects
 from scene3d.scene import Scene

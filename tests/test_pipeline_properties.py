@@ -10,11 +10,11 @@ import shapely
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from scene3d.annotate import overlap_share, tight_box
 from scene3d.compose import OcclusionParams
 from scene3d.geometry import analyse_scene
 from scene3d.io.catalog import load_scene
 from scene3d.library import bottle, cereal_box, mug, soda_can
+from scene3d.masks import overlap_share, tight_box
 from scene3d.pipeline import CompositeParams, prepare_scene, rejection
 from scene3d.placement import place_asset, placement_space
 from scene3d.render import Lighting, render_objects

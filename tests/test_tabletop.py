@@ -9,8 +9,8 @@ import sys
 import numpy as np
 import pytest
 
-from scene3d.annotate import tight_box
 from scene3d.io.catalog import load_objects
+from scene3d.masks import tight_box
 from scene3d.synth.demo_rooms import SCENES
 from scene3d.synth.tabletop import (
     TabletopParams,

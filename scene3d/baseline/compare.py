@@ -33,7 +33,6 @@ from pathlib import Path
 import numpy as np
 
 from scene3d import __version__
-from scene3d.annotate import tight_box
 from scene3d.baseline.paste import (
     PasteParams,
     Variant,
@@ -45,6 +44,7 @@ from scene3d.compose import OcclusionParams
 from scene3d.composite import Composite
 from scene3d.geometry import SceneGeometry
 from scene3d.io.files import json_bytes, write_bytes_atomic
+from scene3d.masks import tight_box
 from scene3d.objects import ObjectAsset
 from scene3d.pipeline import CompositeParams, Compositor
 from scene3d.render import Renderer

@@ -30,11 +30,12 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from scene3d.annotate import Annotation, overlap_share, tight_box
+from scene3d.annotate import Annotation
 from scene3d.camera import Intrinsics
 from scene3d.compose import BLENDERS, Layer
 from scene3d.composite import Composite
 from scene3d.errors import InputError
+from scene3d.masks import overlap_share, tight_box
 from scene3d.objects import ObjectAsset
 from scene3d.render import Lighting, Renderer, canvas_window
 from scene3d.scene import Scene

@@ -32,13 +32,13 @@ import torch
 from pycocotools import mask as mask_utils
 from pycocotools.coco import COCO
 
-from scene3d.annotate import tight_box
 from scene3d.detection.backends import Batch
 from scene3d.detection.params import AugmentParams
 from scene3d.errors import InputError, excerpt
 from scene3d.io.bop import is_bop_folder, read_bop_test
 from scene3d.io.files import read_json_object
 from scene3d.io.images import read_rgb
+from scene3d.masks import tight_box
 
 PAD_GREY = 114
 """Colour of the canvas beyond an image's border in a training crop."""

@@ -29,13 +29,14 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from scene3d.annotate import Annotation, tight_box, visibility_fraction
+from scene3d.annotate import Annotation, visibility_fraction
 from scene3d.camera import Intrinsics
 from scene3d.composite import Composite
 from scene3d.io.catalog import load_objects
 from scene3d.io.files import staged_dir
 from scene3d.io.folder import write_scene_folder
 from scene3d.jobs.engines import make_engine
+from scene3d.masks import tight_box
 from scene3d.objects import ObjectAsset
 from scene3d.scene import Scene
 from scene3d.synth.demo_rooms import SCENES

@@ -20,7 +20,8 @@ from collections.abc import Iterable, Iterator
 import numpy as np
 from pycocotools import mask as mask_utils
 
-from scene3d.annotate import Annotation, image_part
+from scene3d.annotate import Annotation
+from scene3d.masks import image_part
 
 
 def coco_image(index: int, width: int, height: int, scene_id: str, seed: list[int]) -> dict:
