@@ -11,8 +11,9 @@ import trimesh
 from scene3d.camera import NYU_INTRINSICS
 from scene3d.scene import Scene
 from scene3d.sensor import depth_noise_sigma_m
-from scene3d.synth.raycast import box, raycast
 from scene3d.synth.rooms import CameraPose, world_from_camera
+
+from raycast import box, raycast
 
 NYU = NYU_INTRINSICS
 

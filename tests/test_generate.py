@@ -16,8 +16,8 @@ import pytest
 from scene3d.io.folder import write_scene_folder
 from scene3d.jobs.generate import Execution, JobConfig, generate
 from scene3d.scene import Scene
-from scene3d.synth.raycast import box, raycast
 
+from raycast import box, raycast
 from scenes import NYU, camera_pose
 from tests_support import assert_same_tree, run_cli
 

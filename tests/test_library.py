@@ -13,8 +13,8 @@ from scene3d.library import (
 )
 from scene3d.objects import ObjectAsset
 from scene3d.render import Lighting
-from scene3d.synth.raycast import raycast
 
+from raycast import raycast
 from tests_support import NYU, upright_at
 
 # object-frame bounds (low, high) in metres: real sizes, base on z = 0, centred on the z axis

@@ -10,8 +10,8 @@ from scene3d.masks import tight_box
 from scene3d.placement import Placement
 from scene3d.render import Lighting, render_objects
 from scene3d.scene import Scene
-from scene3d.synth.raycast import box, raycast
 
+from raycast import box, raycast
 from tests_support import NYU, upright_at, visible_instances
 
 # camera frame, level camera: floor 0.3 m below it, a table box 0.1 m high in front, a wall behind

@@ -24,8 +24,8 @@ from scene3d.placement import (
     upright_pose,
 )
 from scene3d.scene import Scene
-from scene3d.synth.raycast import box, raycast
 
+from raycast import box, raycast
 from scenes import NYU, camera_pose
 from tests_support import composite_on
 

@@ -9,8 +9,8 @@ import trimesh
 from scene3d.library import bowl, cereal_box, soda_can
 from scene3d.objects import ObjectAsset
 from scene3d.render import MAX_PASS_WIDTH_PX, Lighting, PyrenderRenderer, pass_groups
-from scene3d.synth.raycast import raycast
 
+from raycast import raycast
 from tests_support import NYU, upright_at
 
 # a square facing the camera (-z) once rotated

@@ -13,8 +13,8 @@ from scene3d.library import cereal_box, mug, soda_can
 from scene3d.placement import Placement, PlacementParams, place_asset, placement_space
 from scene3d.scene import Scene
 from scene3d.support_surfaces import covered_area_m2
-from scene3d.synth.raycast import box, raycast
 
+from raycast import box, raycast
 from scenes import NYU, Bench, Truth, camera_pose, slatted_bench_frame
 
 COVER_FACTOR = 2.0

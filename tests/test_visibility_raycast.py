@@ -19,8 +19,8 @@ from scene3d.geometry import analyse_scene
 from scene3d.library import bottle, cereal_box, mug, soda_can
 from scene3d.pipeline import CompositeParams
 from scene3d.scene import Scene
-from scene3d.synth.raycast import box, raycast
 
+from raycast import box, raycast
 from scenes import NYU, camera_pose
 from tests_support import composite_on
 

@@ -1,4 +1,4 @@
-"""RGB-D frames of known geometry, ray cast exactly: ground truth for tests, demos and benchmarks.
+"""RGB-D frames of known geometry, ray cast exactly: the analytic ground truth tests measure against.
 
 Rays go through integer pixel centres (the OpenCV convention of
 :mod:`scene3d.camera`), not Open3D's ``create_rays_pinhole`` half-pixel grid.
