@@ -70,7 +70,7 @@ def seed_in_yaml(tmp: Path) -> tuple[list[str], str, str]:
     return (
         ["generate", "--config", str(config), "--out", str(tmp / "out")],
         "job.yaml",
-        "seed: must be 0 or more",
+        "seed: must be at least 0",
     )
 
 
@@ -82,7 +82,11 @@ def out_here(tmp: Path) -> tuple[list[str], str, str]:
 
 
 ONE_LINE_NO_WARNING = {
-    "negative-seed": lambda tmp: (place(tmp, "demo_shelf_0001", "--seed", "-1"), "--seed", "0 or more"),
+    "negative-seed": lambda tmp: (
+        place(tmp, "demo_shelf_0001", "--seed", "-1"),
+        "--seed",
+        "must be at least 0",
+    ),
     "negative-seed-in-yaml": seed_in_yaml,
     "out-is-the-current-folder": out_here,
     "out-is-empty-text": lambda tmp: (

@@ -143,7 +143,11 @@ def test_a_cached_analysis_and_preparation_make_the_same_composite(
         assert preparation.space.surfaces is geometry.targets
         composite = Compositor(renderer, params).make(preparation, assets, 4, np.random.default_rng(5))
         made.append(
-            (encode_record(geometry), encode_record(preparation), encode_image(0, composite, [0, 5], spec))
+            (
+                encode_record(geometry),
+                encode_record(_kept(preparation)),
+                encode_image(0, composite, [0, 5], spec),
+            )
         )
     assert len(list((tmp_path / "scenes").iterdir())) == 2
     assert _same(made[0][0], made[1][0]) and _same(made[0][1], made[1][1])
@@ -236,6 +240,13 @@ def test_one_array_named_by_many_nodes_is_decoded_once(monkeypatch) -> None:
     assert len(trees) == 1000 and len(built) == 1
 
 
+def _kept(prepared):
+    """What the cache keeps of a PreparedScene: all but the scene, its geometry and the surfaces
+    (the key stands for them)."""
+    space = dataclasses.replace(prepared.space, surfaces=())
+    return dataclasses.replace(prepared, scene=None, geometry=None, space=space)
+
+
 def _same(one: dict[str, np.ndarray], other: dict[str, np.ndarray]) -> bool:
     """Whether two encoded records are the same to the bit."""
     return list(one) == list(other) and all(
@@ -284,7 +295,7 @@ def _tampered_preparation(prepared, how: str):
         )
         return dataclasses.replace(prepared, occlusion=occlusion)
     elif how == "no sensor profile":
-        return dataclasses.replace(prepared, blur_noise=False)
+        return dataclasses.replace(prepared, blur_noise=None)
     return dataclasses.replace(prepared, space=space)
 
 
@@ -317,12 +328,11 @@ def test_a_tampered_scene_entry_of_the_right_layout_is_computed_again(
     (geometry_entry,) = (tmp_path / "scenes").iterdir()
     prepared = prepared_scene(kitchen, geometry, params)
     (preparation_entry,) = set((tmp_path / "scenes").iterdir()) - {geometry_entry}
-    fresh = encode_record(geometry), encode_record(prepared)
+    fresh = encode_record(geometry), encode_record(_kept(prepared))
     if how in ("mask as uint8", "nan normal", "gravity not unit", "a target not among the surfaces"):
         _rewrite(geometry_entry, _tampered_geometry(geometry, how))
     else:
-        stripped = dataclasses.replace(prepared, space=dataclasses.replace(prepared.space, surfaces=()))
-        _rewrite(preparation_entry, _tampered_preparation(stripped, how))
+        _rewrite(preparation_entry, _tampered_preparation(_kept(prepared), how))
     again = analysed_scene(kitchen)
     assert _same(encode_record(again), fresh[0])
-    assert _same(encode_record(prepared_scene(kitchen, again, params)), fresh[1])
+    assert _same(encode_record(_kept(prepared_scene(kitchen, again, params))), fresh[1])

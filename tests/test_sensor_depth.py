@@ -134,7 +134,9 @@ def test_no_sensor_depth_writes_the_exact_object_depth(capsys, tmp_path) -> None
         ]
         code, _, err = run_cli(capsys, *args, *(["--no-sensor-depth"] if exact else []))
         assert code == 0, err
-        assert json.loads((out / "job.json").read_text())["config"]["sensor_depth"] is (not exact)
+        assert json.loads((out / "job.json").read_text())["config"]["composite"]["sensor_depth"] is (
+            not exact
+        )
         instances[exact] = cv2.imread(str(out / "instances" / "000000.png"), cv2.IMREAD_UNCHANGED)
         depths[exact] = cv2.imread(str(out / "depth" / "000000.png"), cv2.IMREAD_UNCHANGED)
     assert np.array_equal(instances[True], instances[False])
