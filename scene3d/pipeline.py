@@ -34,6 +34,7 @@ from scene3d.compose import (
     visible_instances_against,
 )
 from scene3d.composite import Composite
+from scene3d.errors import InputError
 from scene3d.geometry import SceneGeometry
 from scene3d.masks import overlap_share
 from scene3d.objects import ObjectAsset
@@ -75,6 +76,13 @@ class CompositeParams:
         rejection_budget: candidates given up before an image is left with fewer objects
             than asked: drawn objects with no free spot (after the placement attempts)
             or rejected by the two rules above.
+        visibility: occlusion on request, (low, high): every object's visible fraction (the
+            scene, the other objects and the image border hiding the rest) lies in that range;
+            None: any, above ``min_visible``. Each object gets a target fraction drawn uniformly
+            in the range and the candidate position (of ``visibility_candidates`` placed and
+            rendered together, up to three rounds) nearest to it that keeps every object in
+            range; an object with none is a rejection (see ``rejection_budget``).
+        visibility_candidates: candidate positions tried together per round for one object.
     """
 
     placement: PlacementParams = nested(PlacementParams)
@@ -112,6 +120,12 @@ class CompositeParams:
         frames_only=True,
     )  # fmt: skip
     rejection_budget: int = setting(20, low=1, high=1_000_000)
+    visibility: tuple[float, float] | None = setting(
+        None, low=0.0, high=1.0, frames_only=True,
+        help="occlusion on request: every object's visible fraction in LOW-HIGH (e.g. 0.3-0.7), "
+        "hidden by the scene, by other objects or by the image border (default: any)",
+    )  # fmt: skip
+    visibility_candidates: int = setting(8, low=1, high=256)
 
     @property
     def shadow_params(self) -> ShadowParams:
@@ -123,9 +137,12 @@ class CompositeParams:
         """The blur and noise matching, or None when it is off."""
         return BlurNoiseParams() if self.blur_noise else None
 
-    def validate(self, where: str) -> None:
-        """InputError naming ``where`` and the key for a value out of its range."""
-        check_ranges(self, where)
+    def validate(self, where: str, prefix: str = "") -> None:
+        """InputError naming ``where`` and the key (after ``prefix``) for a value out of its range."""
+        check_ranges(self, where, prefix)
+        if self.visibility is not None and not 0.0 < self.visibility[0] <= self.visibility[1]:
+            low, high = self.visibility
+            raise InputError(where, f"{prefix}visibility: needs 0 < LOW <= HIGH <= 1, got {low:g}-{high:g}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -184,6 +201,18 @@ def visible_instance_map(reference: OcclusionReference, objects: list[RenderedOb
     )
 
 
+def visible_fractions(reference: OcclusionReference, objects: list[RenderedObject]) -> list[float]:
+    """Each object's visible share of its whole silhouette among ``objects`` against the scene
+    (the part beyond the image border counts as hidden; 0 for an empty silhouette)."""
+    instances = visible_instance_map(reference, objects)
+    fractions = []
+    for index, rendered in enumerate(objects):
+        total = rendered.silhouette.px_count_all
+        visible = np.count_nonzero(instances[rendered.layer.box] == index + 1)
+        fractions.append(visible / total if total else 0.0)
+    return fractions
+
+
 def rejection(
     objects: list[RenderedObject], reference: OcclusionReference, params: CompositeParams
 ) -> str | None:
@@ -200,6 +229,10 @@ def rejection(
         visible = np.count_nonzero(instances[rendered.layer.box] == index + 1)
         if total == 0 or visible < params.min_visible * total:
             return f"under {params.min_visible:.0%} visible"
+    if params.visibility is not None:
+        low, high = params.visibility
+        if any(not low <= f <= high for f in visible_fractions(reference, objects)):
+            return f"visible outside {low:.0%}-{high:.0%}"
     return None
 
 
@@ -254,7 +287,8 @@ class Compositor:
             key_direction=tuple(prepared.geometry.gravity.down), key_intensity=params.lighting_intensity
         )
         refusals: Counter[str] = Counter()
-        objects, reason = self._accepted(prepared, draw, count, rng, lighting, refusals)
+        accept = self._accepted if params.visibility is None else self._accepted_in_range
+        objects, reason = accept(prepared, draw, count, rng, lighting, refusals)
         with stage("compose"):
             background = contact_shadowed(
                 scene.rgb, prepared.space, [o.placement for o in objects], params.shadow_params
@@ -317,6 +351,64 @@ class Compositor:
                 refusals.update(tally)
             reason = reason or unplaced
             if reason is None:
+                continue
+            rejected[reason] += 1
+            if rejected.total() >= params.rejection_budget:
+                reasons = ", ".join(f"{n} {why}" for why, n in sorted(rejected.items()))
+                return accepted, (
+                    f"placed {len(accepted)} of {count}: {rejected.total()} candidates rejected ({reasons})"
+                )
+        return accepted, None
+
+    def _accepted_in_range(
+        self,
+        prepared: PreparedScene,
+        draw: _Draw,
+        count: int,
+        rng: np.random.Generator,
+        lighting: Lighting,
+        refusals: Counter[str],
+    ) -> tuple[list[RenderedObject], str | None]:
+        """As ``_accepted``, under ``params.visibility``: per object a target visible fraction
+        drawn in the range, and of up to three rounds of ``visibility_candidates`` positions
+        (placed and rendered together), the one nearest the target that keeps every object in
+        range, with the overlap and minimum-visibility rules."""
+        space, params = prepared.space, self.params
+        if count > 0 and (not space.surfaces or not draw.assets):
+            return [], "no support surface" if not space.surfaces else "no objects to place"
+        low, high = params.visibility
+        accepted: list[RenderedObject] = []
+        rejected: Counter[str] = Counter()
+        while len(accepted) < count:
+            placed = tuple(o.placement for o in accepted)
+            asset = draw.next(len(placed), rng)
+            target = float(rng.uniform(low, high))
+            best, reason = None, f"no spot {low:.0%}-{high:.0%} visible"
+            for _ in range(3):
+                placements = []
+                for _ in range(params.visibility_candidates):
+                    with stage("placement"):
+                        placement = place_asset(space, asset, rng, params.placement, placed, refusals)
+                    if placement is not None:
+                        placements.append(placement)
+                if not placements:
+                    reason = f"no free spot for {asset.name}"
+                    break
+                with stage("render"):
+                    candidates = render_objects(
+                        prepared.scene.intrinsics, placements, self.renderer, lighting, params.antialias
+                    )
+                with stage("compose"):
+                    fits = [
+                        (abs(visible_fractions(prepared.occlusion, [*accepted, c])[-1] - target), i)
+                        for i, c in enumerate(candidates)
+                        if rejection([*accepted, c], prepared.occlusion, params) is None
+                    ]
+                if fits:
+                    best = candidates[min(fits)[1]]
+                    break
+            if best is not None:
+                accepted.append(best)
                 continue
             rejected[reason] += 1
             if rejected.total() >= params.rejection_budget:

@@ -143,6 +143,19 @@ def plain(value: Any) -> Any:
     return value
 
 
+def frames_only_changed(record: object, prefix: str = "") -> list[str]:
+    """The keys of the ``frames_only`` settings of ``record`` (and the records nested in it) whose
+    value is not their default: what a video cannot honour."""
+    keys = []
+    for f in dataclasses.fields(record):
+        value = getattr(record, f.name)
+        if dataclasses.is_dataclass(value):
+            keys += frames_only_changed(value, f"{prefix}{f.name}.")
+        elif f.metadata.get("frames_only") and value != _default(f):
+            keys.append(prefix + f.name)
+    return keys
+
+
 def check_ranges(record: object, where: str, prefix: str = "") -> None:
     """InputError naming ``where`` and the key for the first field of the settings ``record`` (or
     of a record nested in it) outside its declared range or choices (see :func:`setting`)."""

@@ -76,6 +76,22 @@ def _number(hint: type, low: float | None, high: float | None) -> Callable[[str]
     return parse
 
 
+def _span(low: float | None, high: float | None) -> Callable[[str], list[float]]:
+    """An argparse type: ``LOW-HIGH``, two numbers within ``low``-``high``, LOW not above HIGH."""
+    number = _number(float, low, high)
+
+    def parse(text: str) -> list[float]:
+        parts = text.split("-")
+        if len(parts) != 2:
+            raise argparse.ArgumentTypeError(f"expected LOW-HIGH such as 0.3-0.7, got {excerpt(text)}")
+        first, last = number(parts[0]), number(parts[1])
+        if first > last:
+            raise argparse.ArgumentTypeError(f"LOW is above HIGH in {excerpt(text)}")
+        return [first, last]
+
+    return parse
+
+
 def _shown(value: object) -> str:
     if isinstance(value, enum.Enum):
         return str(value.value)
@@ -104,6 +120,9 @@ def add_settings(parser: argparse.ArgumentParser, cls: type, video: bool = False
         elif item.choices is not None:
             options["choices"] = list(item.choices)
             del options["metavar"]
+        elif tuple[float, float] in (hint, *typing.get_args(hint)):
+            options["type"] = _span(item.low, item.high)
+            options["metavar"] = "LOW-HIGH"
         elif typing.get_origin(hint) is tuple:
             options["type"] = split_list
         elif hint in (int, float) or float in typing.get_args(hint):

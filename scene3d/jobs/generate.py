@@ -125,6 +125,7 @@ class JobConfig:
         if not self.assets:
             fail("assets", "no object given")
         check_ranges(self, where)
+        self.composite.validate(where, "composite.")
         unknown = sorted(set(self.formats) - set(FORMATS))
         if unknown:
             fail("formats", f"unknown format(s) {', '.join(unknown)} (use {', '.join(FORMATS)})")

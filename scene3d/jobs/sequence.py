@@ -39,7 +39,7 @@ from scene3d.jobs.engines import make_engine
 from scene3d.jobs.generate import MAX_OBJECTS_PER_IMAGE
 from scene3d.pipeline import CompositeParams, Compositor
 from scene3d.render import PyrenderRenderer
-from scene3d.settings import check_ranges, nested, plain, setting
+from scene3d.settings import check_ranges, frames_only_changed, nested, plain, setting
 from scene3d.world import (
     PreparedSequence,
     Sequence,
@@ -203,6 +203,10 @@ def run_sequence(
 ) -> dict:
     """Make the sequence dataset of ``config`` in ``out`` (see the module docstring); its summary."""
     check_ranges(config, "config")
+    config.composite.validate("config", "composite.")
+    changed = frames_only_changed(config)
+    if changed:
+        raise InputError("config", f"{changed[0]}: does not apply to a sequence (objects stand in its world)")
     sequence, trajectory = load_sequence(config)
     assets = catalog.load_objects(list(config.assets), data)
     params = config.composite
