@@ -41,7 +41,6 @@ from scene3d.errors import (
 from scene3d.io import catalog, nyu_labeled
 from scene3d.io.analyses import analysed_scene
 from scene3d.io.bop_models import import_bop_models, parse_ids
-from scene3d.io.cache import cache_dir
 from scene3d.io.fetch import NYU_LABELED_URL, download
 from scene3d.io.files import (
     check_apart,
@@ -75,6 +74,7 @@ from scene3d.render import PyrenderRenderer
 from scene3d.reports.planes import draw_planes, planes_summary
 from scene3d.scene import Scene
 from scene3d.settings import check_ranges, describe, from_mapping, out_of_range, user_settings
+from scene3d.store.cache import cache_dir
 
 
 def _seed(text: str) -> int:

@@ -6,7 +6,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from scene3d.io.cache import cache_key, cached_arrays
+from scene3d.store.cache import cache_key, cached_arrays
 
 RGB = tuple[int, int, int]
 WHITE: RGB = (255, 255, 255)
@@ -25,7 +25,7 @@ def canvas(height_px: int, width_px: int, colour: RGB) -> np.ndarray:
 
 def add_grain(image: np.ndarray, seed: int, sigma: float) -> np.ndarray:
     """``image`` (H, W, 3) uint8 with Gaussian per-pixel luminance noise of ``sigma`` levels drawn
-    by ``numpy.random.default_rng(seed)``. Kept in the cache (scene3d.io.cache, by the image's
+    by ``numpy.random.default_rng(seed)``. Kept in the cache (scene3d.store.cache, by the image's
     bytes, the seed, sigma and numpy's version): drawing a million normals per texture was most
     of the time the library objects took to make."""
 

@@ -24,7 +24,7 @@ from scipy.spatial import ConvexHull, QhullError
 from shapely.geometry import Polygon
 
 from scene3d.errors import InputError
-from scene3d.io.cache import cache_key, cached_arrays
+from scene3d.store.cache import cache_key, cached_arrays
 
 MAX_TEXTURE_PX = 1024
 """Textures are stored at most this large: plenty for objects seen in 640x480 frames."""
@@ -181,7 +181,7 @@ def _plausible_poses(arrays: dict[str, np.ndarray]) -> bool:
 def _searched_stable_poses(mesh: trimesh.Trimesh, centre: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """trimesh's stable poses of ``mesh`` about ``centre``: transforms (K, 4, 4) and their
     probabilities (K,). The search is seconds for a large mesh, so its result is kept in the
-    cache on disk (scene3d.io.cache), keyed by the mesh, the centre and trimesh's version."""
+    cache on disk (scene3d.store.cache), keyed by the mesh, the centre and trimesh's version."""
     key = cache_key(
         "stable_poses",
         trimesh.__version__,

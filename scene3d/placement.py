@@ -438,7 +438,7 @@ def _same_plane(a: SupportSurface, b: SupportSurface) -> bool:
 
 
 PLACEMENT_RECORDS = (PlacementSpace, PlaneObstacles, PlaneEvidence, SupportCells)
-"""The dataclasses a PlacementSpace is made of (for keeping one, see scene3d.io.cache)."""
+"""The dataclasses a PlacementSpace is made of (for keeping one, see scene3d.store.cache)."""
 
 
 GAP_EDGE_SHARE = 0.25

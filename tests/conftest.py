@@ -24,7 +24,7 @@ _TEST_CACHE: list[str] = []
 
 
 def pytest_configure(config) -> None:
-    """Tests keep their cache (scene3d.io.cache) out of the user's home: one folder per run,
+    """Tests keep their cache (scene3d.store.cache) out of the user's home: one folder per run,
     removed at its end."""
     if not os.environ.get("SCENE3D_CACHE", "").strip():
         _TEST_CACHE.append(tempfile.mkdtemp(prefix="scene3d-test-cache-"))

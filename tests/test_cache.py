@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 import trimesh
 
-from scene3d.io.cache import cache_key, cached_arrays
 from scene3d.library import mug
 from scene3d.objects import ObjectAsset
+from scene3d.store.cache import cache_key, cached_arrays
 
 
 def _own_key(entry: Path) -> np.ndarray:

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pytest
 
-import scene3d.io.files
+import scene3d.store.atomic
 from scene3d.jobs.generate import Execution, JobConfig, generate
 
 from tests_support import (
@@ -132,7 +132,7 @@ def test_a_full_disk_stops_the_job_in_one_line_and_resume_finishes_it(
 ) -> None:
     total = sum(p.stat().st_size for p in reference.rglob("*") if p.is_file())
     out = tmp_path / "out"
-    monkeypatch.setattr(scene3d.io.files, "os", FullDisk(int(budget_share * total)))
+    monkeypatch.setattr(scene3d.store.atomic, "os", FullDisk(int(budget_share * total)))
     code, _, err = run_cli(capsys, *ARGS, "--out", str(out))
     assert code == 1
     assert len(err.strip().splitlines()) == 1
@@ -241,7 +241,7 @@ def test_sigterm_during_place_leaves_no_staging_folder(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 def test_place_on_a_full_disk_does_not_offer_a_resume_it_lacks(capsys, tmp_path: Path, monkeypatch) -> None:
-    monkeypatch.setattr(scene3d.io.files, "os", FullDisk(20_000))
+    monkeypatch.setattr(scene3d.store.atomic, "os", FullDisk(20_000))
     code, _, err = run_cli(
         capsys, "place", "--scene", "demo_shelf_0001", "--no-compare", "--out", str(tmp_path / "o")
     )

@@ -14,7 +14,7 @@ import cv2
 import numpy as np
 import pytest
 
-import scene3d.io.files
+import scene3d.store.atomic
 
 from tests_support import (
     JOB,
@@ -74,7 +74,7 @@ def test_an_overwrite_that_fails_keeps_the_old_output(capsys, tmp_path: Path, mo
     args = ["generate", "--scenes", "demo_shelf_0001", *JOB, "--out", str(out)]
     assert run_cli(capsys, *args)[0] == 0
     before = listing(out)
-    monkeypatch.setattr(scene3d.io.files, "os", FullDisk(0))
+    monkeypatch.setattr(scene3d.store.atomic, "os", FullDisk(0))
     code, _, err = run_cli(capsys, *args, "--seed", "4", "--overwrite")
     monkeypatch.undo()
     assert code == 1

@@ -1,5 +1,5 @@
 """Scene analyses and preparations kept in the cache (scene3d.io.analyses) and the record
-codec under them (scene3d.io.cache): a hit is the computed result to the bit, a changed input
+codec under them (scene3d.store.cache): a hit is the computed result to the bit, a changed input
 is never answered from an old entry, and an entry names no code to run."""
 
 from __future__ import annotations
@@ -16,12 +16,13 @@ import shapely
 from scipy.spatial import cKDTree
 
 from scene3d.geometry import analyse_scene
-from scene3d.io import analyses, cache, catalog
+from scene3d.io import analyses, catalog
 from scene3d.io.analyses import analysed_scene, prepared_scene
-from scene3d.io.cache import cached_record, decode_record, encode_record, record_digest
 from scene3d.io.files import json_bytes
 from scene3d.pipeline import CompositeParams, Compositor, prepare_scene
 from scene3d.scene import Scene
+from scene3d.store import cache
+from scene3d.store.cache import cached_record, decode_record, encode_record, record_digest
 from scene3d.writers.dataset import DatasetSpec, encode_image
 
 

@@ -206,7 +206,7 @@ def wait_until(condition: Callable[[], bool], timeout_s: float) -> bool:
 
 
 class FullDisk:
-    """Stands in for the ``os`` module of scene3d.io.files: once ``budget`` bytes are
+    """Stands in for the ``os`` module of scene3d.store.atomic: once ``budget`` bytes are
     written, a write stores what fits and fails with ENOSPC, like a full file system."""
 
     def __init__(self, budget: int) -> None:

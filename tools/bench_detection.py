@@ -38,8 +38,9 @@ from pathlib import Path
 import scene3d
 from scene3d.detection.experiment import Experiment, difference_markdown, run_experiment, table_markdown
 from scene3d.detection.params import AugmentParams, TrainParams
-from scene3d.io.files import json_bytes, write_bytes_atomic
+from scene3d.io.files import json_bytes
 from scene3d.jobs.generate import Execution, JobConfig, generate
+from scene3d.store.atomic import write_bytes_atomic
 from scene3d.synth.demo_rooms import DINING_ID, KITCHEN_ID, OFFICE_ID, SHELF_ID
 from scene3d.synth.tabletop import view_tasks, write_backgrounds, write_test_set
 

@@ -51,8 +51,8 @@ from scene3d.detection.experiment import Experiment, run_experiment
 from scene3d.detection.params import AugmentParams, TrainParams
 from scene3d.errors import InputError
 from scene3d.io.bop import read_bop_test
-from scene3d.io.files import write_bytes_atomic
 from scene3d.jobs.generate import Execution, generate, make_config
+from scene3d.store.atomic import write_bytes_atomic
 from scene3d.synth.demo_rooms import DINING_ID, KITCHEN_ID, OFFICE_ID, SHELF_ID
 
 BUILT_IN_ROOMS = (KITCHEN_ID, DINING_ID, OFFICE_ID, SHELF_ID)

@@ -41,8 +41,8 @@ from pathlib import Path
 
 import numpy as np
 
-from scene3d.io.cache import cache_dir
 from scene3d.jobs.generate import Execution, JobConfig, generate
+from scene3d.store.cache import cache_dir
 from scene3d.timing import STAGES, recording
 
 SCENES = ("demo_kitchen_0001", "demo_office_0001", "demo_dining_0001", "demo_shelf_0001")

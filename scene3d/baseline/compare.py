@@ -44,11 +44,12 @@ from scene3d.baseline.paste import (
 from scene3d.compose import OcclusionParams
 from scene3d.composite import Composite
 from scene3d.geometry import SceneGeometry
-from scene3d.io.files import json_bytes, write_bytes_atomic
+from scene3d.io.files import json_bytes
 from scene3d.objects import ObjectAsset
 from scene3d.pipeline import CompositeParams, Compositor
 from scene3d.render import Renderer
 from scene3d.scene import Scene
+from scene3d.store.atomic import write_bytes_atomic
 from scene3d.writers.dataset import DatasetSpec, finish_dataset, write_image
 
 METHOD_3D = "3D"

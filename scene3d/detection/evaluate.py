@@ -30,8 +30,9 @@ from pycocotools.cocoeval import COCOeval
 from scene3d.detection.data import image_files, load_coco
 from scene3d.detection.train import TrainedModel, load_model
 from scene3d.errors import InputError
-from scene3d.io.files import json_bytes, write_bytes_atomic
+from scene3d.io.files import json_bytes
 from scene3d.io.images import read_rgb
+from scene3d.store.atomic import write_bytes_atomic
 
 RECALL_THRESHOLDS = np.linspace(0.0, 1.00, 101)
 """COCOeval's 101 recall points."""

@@ -46,8 +46,9 @@ from scene3d.detection.evaluate import (
 from scene3d.detection.params import MAX_SEED, TrainParams
 from scene3d.detection.train import fingerprint, load_model, reusable, train_and_save
 from scene3d.errors import InputError, excerpt
-from scene3d.io.files import json_bytes, read_settings, write_bytes_atomic
+from scene3d.io.files import json_bytes, read_settings
 from scene3d.settings import from_mapping
+from scene3d.store.atomic import write_bytes_atomic
 
 SEED_FIELD = "{seed}"
 """Replaced by the seed in a training or synthetic test folder name."""

@@ -36,9 +36,10 @@ from scene3d.detection.data import (
 )
 from scene3d.detection.params import TrainParams
 from scene3d.errors import InputError, excerpt
-from scene3d.io.files import json_bytes, write_bytes_atomic
+from scene3d.io.files import json_bytes
 from scene3d.io.names import check_category
 from scene3d.settings import from_mapping
+from scene3d.store.atomic import write_bytes_atomic
 
 
 def train(data: DetectionSet, params: TrainParams, progress: bool = False) -> tuple[nn.Module, list[float]]:

@@ -1,4 +1,4 @@
-"""A scene's analysis and preparation, kept in the cache (scene3d.io.cache) between jobs and
+"""A scene's analysis and preparation, kept in the cache (scene3d.store.cache) between jobs and
 shared between a job's worker processes.
 
 :func:`analysed_scene` is scene3d.geometry.analyse_scene, :func:`prepared_scene`
@@ -25,11 +25,11 @@ from scipy.spatial import cKDTree
 from scene3d.appearance import BlurNoiseProfile
 from scene3d.compose import OcclusionReference
 from scene3d.geometry import Gravity, Plane, PlaneParams, SceneGeometry, SupportSurface, analyse_scene
-from scene3d.io.cache import cache_key, cached_record, record_digest
 from scene3d.pipeline import CompositeParams, PreparedScene, prepare_scene
 from scene3d.placement import PLACEMENT_RECORDS, PlacementSpace, PlaneEvidence, PlaneObstacles, SupportCells
 from scene3d.scene import Scene
 from scene3d.sensor import DepthSensor
+from scene3d.store.cache import cache_key, cached_record, record_digest
 
 SCENES_CACHE_BYTES = 1 << 30
 """Most the cache keeps of scene analyses and preparations (1 GiB, a few dozen scenes; a

@@ -5,8 +5,8 @@ refused (the last one would silently win) and YAML aliases refused (no expansion
 
 Writing: every file goes to a path checked against the folder it is written into (no
 ``..``, no symbolic link on the way), through a temporary file in the same folder and a
-rename, so no reader ever sees a half-written file and nothing lands outside the
-destination. Output folders are staged beside their final place and swapped in whole.
+rename (scene3d.store.atomic), so no reader ever sees a half-written file and nothing lands
+outside the destination. Output folders are staged beside their final place and swapped in whole.
 """
 
 from __future__ import annotations
@@ -19,13 +19,13 @@ import os
 import re
 import shutil
 import stat
-import tempfile
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 import yaml
 
 from scene3d.errors import InputError, JobError, excerpt, key_text, one_line, refused, stop_signals_blocked
+from scene3d.store.atomic import write_chunks_atomic
 
 MAX_JSON_BYTES = 16 << 20
 """Largest JSON file read (descriptions and records are a few kB)."""
@@ -35,34 +35,6 @@ MAX_NESTING = 32
 """Deepest nesting of lists and mappings accepted in a JSON or YAML file."""
 MAX_TEXT_BYTES = 16 << 20
 """Largest text file of numbers or names read (TUM lists, SUN RGB-D calibration files)."""
-
-
-def write_bytes_atomic(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` via a temporary file in the same folder and a rename;
-    JobError naming ``path`` if the file system refuses (full, read-only, no permission).
-    """
-    write_chunks_atomic(path, (data,))
-
-
-def write_chunks_atomic(path: Path, chunks: Iterable[bytes]) -> None:
-    """Write the concatenated ``chunks`` to ``path`` as write_bytes_atomic does, one chunk at
-    a time (so a large file need not be in memory at once)."""
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    except OSError as error:
-        raise refused(path, "cannot write", error) from None
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            for chunk in chunks:
-                handle.write(chunk)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException as error:
-        Path(tmp).unlink(missing_ok=True)
-        if isinstance(error, OSError):
-            raise refused(path, "cannot write", error) from None
-        raise
 
 
 def member_path(root: Path, relative: str | Path) -> Path:

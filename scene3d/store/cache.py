@@ -32,7 +32,7 @@ import shapely
 from scipy.spatial import cKDTree
 
 from scene3d.errors import JobError
-from scene3d.io.files import write_bytes_atomic
+from scene3d.store.atomic import write_bytes_atomic
 
 CACHE_VERSION = 2
 """Part of every key: raise it when a cached computation changes."""
