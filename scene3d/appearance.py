@@ -14,6 +14,7 @@ import cv2
 import numpy as np
 
 from scene3d.annotate import mask_region
+from scene3d.checks import is_number
 from scene3d.compose import Layer, grown
 from scene3d.placement import Placement, PlacementSpace
 
@@ -203,6 +204,10 @@ class BlurNoiseProfile:
 
     blur_sigma_px: float
     noise_sigma: float
+
+    def plausible(self) -> bool:
+        """Whether both are finite numbers, for one read back from the cache."""
+        return is_number(self.blur_sigma_px) and is_number(self.noise_sigma)
 
 
 def blur_noise_profile(background_rgb: np.ndarray) -> BlurNoiseProfile:

@@ -19,6 +19,7 @@ import cv2
 import numpy as np
 
 from scene3d.annotate import mask_region
+from scene3d.checks import is_array
 from scene3d.scene import NO_READING
 from scene3d.sensor import fill_depth_holes, reading_tolerance_m
 from scene3d.settings import setting
@@ -83,6 +84,11 @@ class OcclusionReference:
     def limit_m(self) -> np.ndarray:
         """(H, W) the farthest an object pixel may be and still be seen."""
         return self.surface_m + self.tolerance_m
+
+    def plausible(self, image_shape: tuple[int, ...]) -> bool:
+        """Whether both its images are float images of ``image_shape``, for one read back from
+        the cache."""
+        return all(is_array(a, "f", 2) and a.shape == image_shape for a in (self.surface_m, self.tolerance_m))
 
 
 def occlusion_reference(scene_depth_m: np.ndarray, params: OcclusionParams) -> OcclusionReference:

@@ -31,6 +31,7 @@ from scene3d.scene import Scene
 from scene3d.support_surfaces import support_surfaces
 
 __all__ = [
+    "GEOMETRY_RECORDS",
     "SUPPORT_LABELS",
     "Gravity",
     "Plane",
@@ -87,6 +88,29 @@ class SceneGeometry:
     planes: tuple[Plane, ...]
     surfaces: tuple[SupportSurface, ...]
     targets: tuple[SupportSurface, ...]
+
+    def plausible(self, image_shape: tuple[int, ...]) -> bool:
+        """Whether it is made as analyse_scene makes one over an image of ``image_shape``
+        (types, dtypes, shapes, finite values, targets among the surfaces), for one read back
+        from the cache; values are not checked further (see docs/reliability.md)."""
+        return (
+            isinstance(self.gravity, Gravity)
+            and self.gravity.plausible()
+            and isinstance(self.planes, tuple)
+            and all(isinstance(plane, Plane) and plane.plausible() for plane in self.planes)
+            and isinstance(self.surfaces, tuple)
+            and isinstance(self.targets, tuple)
+            and len(self.targets) > 0
+            and all(
+                isinstance(surface, SupportSurface) and surface.plausible(image_shape)
+                for surface in self.surfaces
+            )
+            and all(any(target is surface for surface in self.surfaces) for target in self.targets)
+        )
+
+
+GEOMETRY_RECORDS = (SceneGeometry, Gravity, Plane, SupportSurface)
+"""The dataclasses a SceneGeometry is made of (for keeping one, see scene3d.store.cache)."""
 
 
 def analyse_scene(scene: Scene, params: PlaneParams = PlaneParams()) -> SceneGeometry:

@@ -15,6 +15,7 @@ import numpy as np
 from shapely.geometry import Polygon
 
 from scene3d.camera import Intrinsics
+from scene3d.checks import is_array, is_number, is_optional, is_points, is_vector
 
 
 @dataclass(frozen=True)
@@ -129,6 +130,16 @@ class Plane:
         """Signed distance (..., ) of points (..., 3) along ``normal``."""
         return points_m @ self.normal + self.offset_m
 
+    def plausible(self) -> bool:
+        """Whether its fields are made as extract_planes makes them (types, dtypes, shapes,
+        finite values), for one read back from the cache."""
+        return (
+            is_vector(self.normal)
+            and is_number(self.offset_m)
+            and is_number(self.sigma_m)
+            and isinstance(self.support, int)
+        )
+
 
 @dataclass(frozen=True, eq=False)
 class Gravity:
@@ -145,6 +156,17 @@ class Gravity:
     source: str
     confidence: float
     given_down: np.ndarray | None = None
+
+    def plausible(self) -> bool:
+        """Whether its fields are made as the gravity stage makes them (a unit ``down``, types,
+        finite values), for one read back from the cache."""
+        return (
+            is_vector(self.down)
+            and abs(float(np.linalg.norm(self.down)) - 1.0) < 1e-6
+            and isinstance(self.source, str)
+            and is_number(self.confidence)
+            and is_optional(self.given_down, is_vector)
+        )
 
 
 class PlaneCoordinates:
@@ -231,6 +253,25 @@ class SupportSurface(PlaneCoordinates):
         """Camera-frame points (N, 3) where the rays through pixel centres (N, 2) (u = column)
         meet the plane."""
         return rays_to_plane(intrinsics, np.asarray(pixels_uv, dtype=np.float64), self.normal, self.offset_m)
+
+    def plausible(self, image_shape: tuple[int, ...]) -> bool:
+        """Whether its fields are made as support_surfaces makes them over an image of
+        ``image_shape`` (types, dtypes, shapes, finite values), for one read back from the
+        cache; values are not checked further."""
+        return (
+            all(is_vector(getattr(self, name)) for name in ("normal", "origin_m", "axis_u", "axis_v"))
+            and is_number(self.offset_m)
+            and is_points(self.polygon_uv_m)
+            and isinstance(self.holes_uv_m, tuple)
+            and all(is_points(hole) for hole in self.holes_uv_m)
+            and is_array(self.mask, "b", 2)
+            and self.mask.shape == image_shape
+            and is_optional(self.label, lambda label: isinstance(label, str))
+            and isinstance(self.kind, str)
+            and isinstance(self.plane_support, int)
+            and is_optional(self.height_above_floor_m, is_number)
+            and is_optional(self.free_height_m, is_number)
+        )
 
 
 def plane_frame(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

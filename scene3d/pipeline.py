@@ -33,9 +33,10 @@ from scene3d.compose import (
     visible_instances_against,
 )
 from scene3d.composite import Composite
-from scene3d.geometry import SceneGeometry
+from scene3d.geometry import SceneGeometry, SupportSurface
 from scene3d.objects import ObjectAsset
 from scene3d.placement import (
+    PLACEMENT_RECORDS,
     PlacementParams,
     PlacementSpace,
     place_asset,
@@ -144,6 +145,35 @@ class PreparedScene:
     occlusion: OcclusionReference
     blur_noise: BlurNoiseProfile | None
     depth_sensor: DepthSensor | None
+
+    def plausible(
+        self, image_shape: tuple[int, ...], targets: tuple[SupportSurface, ...], params: CompositeParams
+    ) -> bool:
+        """Whether it is made as prepare_scene makes one over ``targets`` of an image of
+        ``image_shape`` under ``params`` (types, dtypes, shapes, index ranges, finite
+        coordinates; its scene and geometry, kept apart, are not looked at), for one read back
+        from the cache; values are not checked further."""
+        return (
+            isinstance(self.space, PlacementSpace)
+            and self.space.plausible(len(targets), image_shape)
+            and isinstance(self.occlusion, OcclusionReference)
+            and self.occlusion.plausible(image_shape)
+            and (self.blur_noise is None) == (not params.blur_noise)
+            and (
+                self.blur_noise is None
+                or (isinstance(self.blur_noise, BlurNoiseProfile) and self.blur_noise.plausible())
+            )
+            and (self.depth_sensor is None) == (not params.sensor_depth)
+            and (
+                self.depth_sensor is None
+                or (isinstance(self.depth_sensor, DepthSensor) and self.depth_sensor.plausible())
+            )
+        )
+
+
+PREPARATION_RECORDS = (PreparedScene, *PLACEMENT_RECORDS, OcclusionReference, BlurNoiseProfile, DepthSensor)
+"""The dataclasses a PreparedScene is made of, its surfaces left out (they are the geometry's
+targets; for keeping one, see scene3d.store.cache)."""
 
 
 def prepare_scene(scene: Scene, geometry: SceneGeometry, params: CompositeParams) -> PreparedScene:

@@ -21,6 +21,7 @@ from scipy import ndimage
 from scipy.spatial import cKDTree
 from shapely.geometry import Polygon
 
+from scene3d.checks import is_array, is_number, is_points
 from scene3d.geometry import PlaneCoordinates, SupportSurface
 from scene3d.objects import ObjectAsset, RestingPose
 from scene3d.scene import Scene
@@ -143,6 +144,15 @@ class PlaneObstacles:
         """The same points in other coordinates of the plane (``to_uv`` maps (N, 2) to them)."""
         return self if self.tree is None else PlaneObstacles(_tree(to_uv(self.tree.data)), self.heights_m)
 
+    def plausible(self) -> bool:
+        """Whether its fields are made as placement_space makes them (types, dtypes, one height
+        per point), for one read back from the cache."""
+        return (
+            _plausible_tree(self.tree)
+            and is_array(self.heights_m, "f", 1)
+            and len(self.heights_m) == (0 if self.tree is None else self.tree.n)
+        )
+
     def blocks(self, uv_m: np.ndarray, radius_m: float, height_m: float) -> bool:
         """Whether a point lower than ``height_m`` lies within ``radius_m`` of ``uv_m``."""
         if self.tree is None:
@@ -175,6 +185,11 @@ def _tree(uv_m: np.ndarray) -> cKDTree | None:
     return cKDTree(uv_m, balanced_tree=False) if len(uv_m) else None
 
 
+def _plausible_tree(tree: object) -> bool:
+    """Whether ``tree`` is one _tree makes: None, or a k-d tree over finite plane points."""
+    return tree is None or (isinstance(tree, cKDTree) and is_points(tree.data))
+
+
 @dataclass(frozen=True, eq=False)
 class SupportCells:
     """The cells base centres are drawn from by area (see PlacementSpace.supported_cells).
@@ -200,6 +215,29 @@ class SupportCells:
     near_outline: np.ndarray
     lowest_obstacle_m: dict[int, np.ndarray]
 
+    def plausible(self, count: int) -> bool:
+        """Whether its fields are made as PlacementSpace.supported_cells makes them over
+        ``count`` surfaces (types, dtypes, one row per cell, owners and planes among the
+        surfaces), for one read back from the cache."""
+        columns = (self.centres_uv_m, self.owners, self.clearances_m, self.see_through_m)
+        rows = len(self.centres_uv_m) if isinstance(self.centres_uv_m, np.ndarray) else -1
+        return (
+            is_points(self.centres_uv_m)
+            and is_array(self.owners, "i", 1)
+            and bool(np.all((self.owners >= 0) & (self.owners < count)))
+            and is_array(self.clearances_m, "f", 1)
+            and is_array(self.see_through_m, "f", 1)
+            and is_array(self.grid_rc, "i", 2)
+            and self.grid_rc.shape[1:] == (2,)
+            and is_array(self.near_outline, "b", 1)
+            and all(len(column) == rows for column in (*columns, self.grid_rc, self.near_outline))
+            and isinstance(self.lowest_obstacle_m, dict)
+            and all(
+                isinstance(plane, int) and 0 <= plane < count and is_array(lowest, "f", 2)
+                for plane, lowest in self.lowest_obstacle_m.items()
+            )
+        )
+
 
 @dataclass(frozen=True, eq=False)
 class PlaneEvidence:
@@ -214,6 +252,10 @@ class PlaneEvidence:
         return PlaneEvidence(
             *(None if t is None else _tree(to_uv(t.data)) for t in (self.see_through, self.hidden))
         )
+
+    def plausible(self) -> bool:
+        """Whether its trees are ones placement_space makes, for one read back from the cache."""
+        return _plausible_tree(self.see_through) and _plausible_tree(self.hidden)
 
 
 def _plane_evidence(
@@ -304,6 +346,47 @@ class PlacementSpace:
     gaps: tuple[shapely.Geometry, ...] = ()
     gap_bridge_m: tuple[float, ...] = ()
     cells_by_gap: dict[float, SupportCells] = field(default_factory=dict, repr=False)
+
+    def plausible(self, count: int, image_shape: tuple[int, ...]) -> bool:
+        """Whether it is made as placement_space makes one over ``count`` surfaces of an image of
+        ``image_shape`` (types, dtypes, shapes, index ranges, finite coordinates; its
+        ``surfaces``, kept apart, are not looked at), for one read back from the cache; values
+        are not checked further."""
+        fields = (self.pixel_indices, self.pixel_uv_m, self.obstacles, self.same_plane, self.outline)
+        if not all(isinstance(f, tuple) and len(f) == count for f in (*fields, self.hull, self.evidence)):
+            return False
+        pixels = int(np.prod(image_shape))
+        return (
+            is_number(self.focal_px)
+            and self.focal_px > 0
+            and all(
+                is_array(indices, "i", 1)
+                and (len(indices) == 0 or (indices.min() >= 0 and indices.max() < pixels))
+                and is_points(uv)
+                and len(uv) == len(indices)
+                for indices, uv in zip(self.pixel_indices, self.pixel_uv_m, strict=True)
+            )
+            and all(
+                isinstance(obstacles, PlaneObstacles) and obstacles.plausible()
+                for obstacles in self.obstacles
+            )
+            and all(
+                isinstance(group, tuple)
+                and len(group) > 0
+                and all(isinstance(j, int) and 0 <= j < count for j in group)
+                for group in self.same_plane
+            )
+            and all(outline.geom_type in ("Polygon", "MultiPolygon") for outline in self.outline)
+            and all(hull.geom_type == "Polygon" for hull in self.hull)
+            and all(
+                isinstance(evidence, PlaneEvidence) and evidence.plausible() for evidence in self.evidence
+            )
+            and isinstance(self.cells_by_gap, dict)
+            and all(
+                is_number(gap) and isinstance(cells, SupportCells) and cells.plausible(count)
+                for gap, cells in self.cells_by_gap.items()
+            )
+        )
 
     @functools.cached_property
     def pixel_offsets(self) -> np.ndarray:

@@ -14,7 +14,7 @@ Conventions: depth is z-depth in metres, 0 = no reading; pixel (u, v) is column 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import cv2
 import numpy as np
@@ -22,6 +22,7 @@ from scipy import ndimage
 
 from scene3d.annotate import mask_region
 from scene3d.camera import Intrinsics
+from scene3d.checks import is_number
 from scene3d.scene import NO_READING
 
 KINECT_BASELINE_M = 0.075
@@ -87,6 +88,10 @@ class DepthSensor:
     def quantum_at(self, depth_m: np.ndarray) -> np.ndarray:
         """The quantisation step (metres) of readings at ``depth_m``."""
         return self.quantum_m + self.quantum_per_m2 * np.asarray(depth_m) ** 2
+
+    def plausible(self) -> bool:
+        """Whether every field is a finite number, for one read back from the cache."""
+        return all(is_number(getattr(self, f.name)) for f in fields(self))
 
 
 def _quantisation(depth_m: np.ndarray) -> tuple[float, float]:
