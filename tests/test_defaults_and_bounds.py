@@ -162,7 +162,7 @@ def test_more_objects_per_image_than_any_image_holds_is_one_line(capsys, tmp_pat
     ]
     code, out, err = run_cli(capsys, *place)
     assert code == 2 and out == ""
-    one_line(err, "objects_per_image: must be at most 1000")
+    one_line(err, "--per-image: must be between 1 and 1000")
     assert not (tmp_path / "o").exists()
 
 

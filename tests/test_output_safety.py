@@ -14,7 +14,7 @@ import cv2
 import numpy as np
 import pytest
 
-import scene3d.io.files
+import scene3d.store.atomic
 
 from tests_support import (
     JOB,
@@ -74,7 +74,7 @@ def test_an_overwrite_that_fails_keeps_the_old_output(capsys, tmp_path: Path, mo
     args = ["generate", "--scenes", "demo_shelf_0001", *JOB, "--out", str(out)]
     assert run_cli(capsys, *args)[0] == 0
     before = listing(out)
-    monkeypatch.setattr(scene3d.io.files, "os", FullDisk(0))
+    monkeypatch.setattr(scene3d.store.atomic, "os", FullDisk(0))
     code, _, err = run_cli(capsys, *args, "--seed", "4", "--overwrite")
     monkeypatch.undo()
     assert code == 1
@@ -111,7 +111,7 @@ def test_a_training_run_never_replaces_the_data_it_trains_on(capsys, tmp_path: P
 def test_an_overwrite_never_deletes_the_job_file_it_reads(capsys, tmp_path: Path) -> None:
     out = tmp_path / "out"
     out.mkdir()
-    (out / "job.yaml").write_text("scenes: [demo_shelf_0001]\nimages: 1\nobjects_per_image: 1\n")
+    (out / "job.yaml").write_text("scenes: [demo_shelf_0001]\nimages: 1\nper_image: 1\n")
     code, _, err = run_cli(
         capsys, "generate", "--config", str(out / "job.yaml"), "--out", str(out), "--overwrite"
     )

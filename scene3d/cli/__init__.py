@@ -27,8 +27,8 @@ from scene3d.cli import catalog, composites, detection
 from scene3d.cli.options import DEFAULT_OUT_PARENT, NUMBERED_OUTPUTS, path_arg
 from scene3d.errors import STOP_SIGNALS, InputError, Interrupted, Scene3dError, one_line
 from scene3d.io import catalog as data_catalog
-from scene3d.io.cache import cache_dir
 from scene3d.io.files import check_apart, numbered_output
+from scene3d.store.cache import cache_dir
 
 
 class _OneLineParser(argparse.ArgumentParser):
