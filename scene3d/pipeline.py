@@ -141,9 +141,18 @@ class CompositeParams:
     def validate(self, where: str, prefix: str = "") -> None:
         """InputError naming ``where`` and the key (after ``prefix``) for a value out of its range."""
         check_ranges(self, where, prefix)
-        if self.visibility is not None and not 0.0 < self.visibility[0] <= self.visibility[1]:
+        if self.visibility is not None:
             low, high = self.visibility
-            raise InputError(where, f"{prefix}visibility: needs 0 < LOW <= HIGH <= 1, got {low:g}-{high:g}")
+            if not 0.0 < low <= high:
+                raise InputError(
+                    where, f"{prefix}visibility: needs 0 < LOW <= HIGH <= 1, got {low:g}-{high:g}"
+                )
+            if low < self.min_visible:
+                raise InputError(
+                    where,
+                    f"{prefix}visibility: LOW {low:g} is below min_visible {self.min_visible:g}, which "
+                    "re-draws such objects (lower --min-visible too)",
+                )
 
 
 @dataclass(frozen=True, eq=False)

@@ -190,6 +190,13 @@ def _report(summary: dict, out: Path) -> None:
         print(f"scene3d: {count} image(s) short of objects: {reason}", file=sys.stderr)
     for reason, count in summary["positions_refused"].items():
         print(f"scene3d: note: {count} candidate position(s) refused: {reason}", file=sys.stderr)
+    visibility = summary.get("visibility")
+    if visibility is not None:
+        low, high = visibility["asked"]
+        print(
+            f"visible fractions: {visibility['in_range']} of {visibility['objects']} objects in "
+            f"{low:g}-{high:g} (histogram by tenths in summary.json)"
+        )
 
 
 def _variants(text: str) -> list[Variant]:

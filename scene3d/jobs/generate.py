@@ -443,6 +443,7 @@ class _Brief:
     shortfall_reason: str | None
     placement_refusals: dict[str, int]
     category_ids: tuple[int, ...]
+    visible_fractions: tuple[float, ...]
 
     @classmethod
     def of(cls, record: dict) -> _Brief:
@@ -454,7 +455,22 @@ class _Brief:
             record["shortfall_reason"],
             record["placement_refusals"],
             tuple(a["category_id"] for a in record["coco_annotations"]),
+            tuple(a["visib_fract"] for a in record["coco_annotations"]),
         )
+
+
+def visibility_summary(fractions: list[float], asked: tuple[float, float]) -> dict:
+    """The visible fractions reached against the range asked: counts per tenth (``0.3-0.4``
+    holds 0.3 up to 0.4; 1.0 in the last) and the share inside the range."""
+    tenths = Counter(min(int(f * 10), 9) for f in fractions)
+    inside = sum(asked[0] <= f <= asked[1] for f in fractions)
+    return {
+        "asked": list(asked),
+        "objects": len(fractions),
+        "in_range": inside,
+        "in_range_share": round(inside / len(fractions), 4) if fractions else None,
+        "histogram": {f"{t / 10:.1f}-{(t + 1) / 10:.1f}": tenths.get(t, 0) for t in range(10)},
+    }
 
 
 def _summary(records: list[_Brief], spec: DatasetSpec, config: JobConfig, skipped: dict[str, str]) -> dict:
@@ -468,7 +484,7 @@ def _summary(records: list[_Brief], spec: DatasetSpec, config: JobConfig, skippe
     refusals: Counter[str] = Counter()
     for record in records:
         refusals.update(record.placement_refusals)
-    return {
+    summary = {
         "images": len(records),
         "objects_asked": len(records) * config.per_image,
         "objects_placed": sum(r.objects_placed for r in records),
@@ -480,6 +496,10 @@ def _summary(records: list[_Brief], spec: DatasetSpec, config: JobConfig, skippe
         "positions_refused": dict(sorted(refusals.items())),
         "scenes_skipped": dict(sorted(skipped.items())),
     }
+    if config.composite.visibility is not None and config.method == "3d":
+        fractions = [f for r in records for f in r.visible_fractions]
+        summary["visibility"] = visibility_summary(fractions, config.composite.visibility)
+    return summary
 
 
 @dataclass(frozen=True)
