@@ -217,7 +217,11 @@ CASES: dict[str, Case] = {
         "has no coco.json",
     ),
     "resume-without-a-job": resume_nothing,
-    "negative-object-count": lambda tmp: (place(DEMO, tmp, "--per-image", "-3"), "--per-image", "at least 1"),
+    "negative-object-count": lambda tmp: (
+        place(DEMO, tmp, "--per-image", "-3"),
+        "--per-image",
+        "must be between 1 and 1000, got -3",
+    ),
 }
 
 

@@ -40,6 +40,7 @@ from scene3d.detection.experiment import Experiment, difference_markdown, run_ex
 from scene3d.detection.params import AugmentParams, TrainParams
 from scene3d.io.files import json_bytes
 from scene3d.jobs.generate import Execution, JobConfig, generate
+from scene3d.pipeline import CompositeParams
 from scene3d.store.atomic import write_bytes_atomic
 from scene3d.synth.demo_rooms import DINING_ID, KITCHEN_ID, OFFICE_ID, SHELF_ID
 from scene3d.synth.tabletop import view_tasks, write_backgrounds, write_test_set
@@ -177,7 +178,8 @@ def main() -> None:
                 # anti-aliased as when the README's result was measured (before 0.3.0 made
                 # single-sampled rendering the default for speed)
                 job = JobConfig(scenes=scenes, assets=plan.objects, images=images, per_image=5,
-                                seed=job_seed, method=method, previews=False, antialias=True)  # fmt: skip
+                                seed=job_seed, method=method, previews=False,
+                                composite=CompositeParams(antialias=True))  # fmt: skip
                 cached(out, f"{folder.parent.name}_{folder.name}", job.to_json(),
                        lambda j=job, f=folder:
                        generate(j, f, Execution(plan.workers), overwrite=True, data=data))  # fmt: skip
