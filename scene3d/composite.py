@@ -30,6 +30,8 @@ class Composite:
         shortfall_reason: why fewer objects than asked were placed, else None.
         placement_refusals: candidate positions refused, by reason (beyond the depth range,
             too small to see).
+        distractors: how many of the first placements are distractors: unannotated objects
+            (instances 1..distractors of the instance map), not in ``annotations``.
     """
 
     scene_id: str
@@ -41,3 +43,4 @@ class Composite:
     annotations: tuple[Annotation, ...]
     shortfall_reason: str | None
     placement_refusals: dict[str, int] = field(default_factory=dict)
+    distractors: int = 0

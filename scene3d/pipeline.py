@@ -84,6 +84,8 @@ class CompositeParams:
             rendered together, up to three rounds) nearest to it that keeps every object in
             range; an object with none is a rejection (see ``rejection_budget``).
         visibility_candidates: candidate positions tried together per round for one object.
+        distractors_per_image: unannotated distractor objects placed first in each image when
+            the compositor has some (see Compositor).
     """
 
     placement: PlacementParams = nested(PlacementParams)
@@ -127,6 +129,10 @@ class CompositeParams:
         "hidden by the scene, by other objects or by the image border (default: any)",
     )  # fmt: skip
     visibility_candidates: int = setting(8, low=1, high=256)
+    distractors_per_image: int = setting(
+        3, low=0, high=1000, frames_only=True,
+        help="distractors placed in each image when a job names some (--distractors)",
+    )  # fmt: skip
 
     @property
     def shadow_params(self) -> ShadowParams:
@@ -253,10 +259,11 @@ def visible_fractions(reference: OcclusionReference, objects: list[RenderedObjec
 
 
 def rejection(
-    objects: list[RenderedObject], reference: OcclusionReference, params: CompositeParams
+    objects: list[RenderedObject], reference: OcclusionReference, params: CompositeParams, exempt: int = 0
 ) -> str | None:
     """Why the last of ``objects`` may not join the others under the visibility and overlap
-    rules of ``params``, or None if it may."""
+    rules of ``params``, or None if it may. The first ``exempt`` objects (distractors) are not
+    held to the visibility rules (they still count as occluders and for the overlap cap)."""
     candidate = objects[-1]
     if params.max_overlap is not None and any(
         overlap_share(candidate.silhouette.mask, o.silhouette.mask) > params.max_overlap for o in objects[:-1]
@@ -266,11 +273,11 @@ def rejection(
     for index, rendered in enumerate(objects):
         total = rendered.silhouette.px_count_all
         visible = np.count_nonzero(instances[rendered.layer.box] == index + 1)
-        if total == 0 or visible < params.min_visible * total:
+        if index >= exempt and (total == 0 or visible < params.min_visible * total):
             return f"under {params.min_visible:.0%} visible"
     if params.visibility is not None:
         low, high = params.visibility
-        if any(not low <= f <= high for f in visible_fractions(reference, objects)):
+        if any(not low <= f <= high for f in visible_fractions(reference, objects)[exempt:]):
             return f"visible outside {low:.0%}-{high:.0%}"
     return None
 
@@ -289,17 +296,44 @@ class _Draw:
         return self.assets[int(rng.integers(len(self.assets)))]
 
 
+def _shortfall(placed: int, count: int, rejected: Counter[str]) -> str:
+    """Why an image holds ``placed`` of the ``count`` objects asked: the candidates rejected."""
+    reasons = ", ".join(f"{n} {why}" for why, n in sorted(rejected.items()))
+    return f"placed {placed} of {count}: {rejected.total()} candidates rejected ({reasons})"
+
+
+@dataclass(frozen=True, eq=False)
+class _Image:
+    """One composite being made: its scene, its light, the candidate positions refused so far
+    (by reason), and the objects already standing in it (distractors), which the new ones must
+    clear and may be hidden by but which the visibility rules do not hold."""
+
+    prepared: PreparedScene
+    lighting: Lighting
+    refusals: Counter[str]
+    standing: tuple[RenderedObject, ...] = ()
+
+
 class Compositor:
     """Makes composites under one CompositeParams with one renderer (scene -> placement ->
     render -> compose -> annotate).
 
     ``make`` places objects drawn from a list; ``make_ordered`` places given objects in order
     (the same objects as another method's image); ``compose`` puts already rendered objects
-    into a background (the frames of a video, whose objects stand in the world)."""
+    into a background (the frames of a video, whose objects stand in the world). With
+    ``distractors``, every image first gets ``params.distractors_per_image`` of them: placed,
+    rendered and composited as the others (they occlude, shade and appear in the depth and the
+    instance map, as instances 1..n) but not annotated (Composite.distractors counts them)."""
 
-    def __init__(self, renderer: Renderer, params: CompositeParams = CompositeParams()) -> None:
+    def __init__(
+        self,
+        renderer: Renderer,
+        params: CompositeParams = CompositeParams(),
+        distractors: tuple[ObjectAsset, ...] = (),
+    ) -> None:
         self.renderer = renderer
         self.params = params
+        self.distractors = tuple(distractors)
         self.blender: Blender = BLENDERS[params.blend]()
 
     def prepare(self, scene: Scene, geometry: SceneGeometry) -> PreparedScene:
@@ -325,46 +359,54 @@ class Compositor:
         lighting = Lighting(
             key_direction=tuple(prepared.geometry.gravity.down), key_intensity=params.lighting_intensity
         )
-        refusals: Counter[str] = Counter()
+        image = _Image(prepared, lighting, Counter())
+        if self.distractors and params.distractors_per_image:
+            loose = dataclasses.replace(params, min_visible=0.0, visibility=None)  # clutter may hide
+            clutter = Compositor(self.renderer, loose)
+            count_d = loose.distractors_per_image
+            standing, _ = clutter._accepted(image, _Draw(list(self.distractors)), count_d, rng)
+            image = dataclasses.replace(image, standing=tuple(standing))
         accept = self._accepted if params.visibility is None else self._accepted_in_range
-        objects, reason = accept(prepared, draw, count, rng, lighting, refusals)
+        objects, reason = accept(image, draw, count, rng)
+        objects = [*image.standing, *objects]
         with stage("compose"):
             background = contact_shadowed(
                 scene.rgb, prepared.space, [o.placement for o in objects], params.shadow_params
             )
             composite = self.compose(prepared, objects, background, rng)
+            first = len(image.standing)
             return dataclasses.replace(
-                composite, shortfall_reason=reason, placement_refusals=dict(sorted(refusals.items()))
+                composite,
+                annotations=tuple(a for a in composite.annotations if a.instance_id > first),
+                shortfall_reason=reason,
+                placement_refusals=dict(sorted(image.refusals.items())),
+                distractors=first,
             )
 
     def _accepted(
-        self,
-        prepared: PreparedScene,
-        draw: _Draw,
-        count: int,
-        rng: np.random.Generator,
-        lighting: Lighting,
-        refusals: Counter[str],
+        self, image: _Image, draw: _Draw, count: int, rng: np.random.Generator
     ) -> tuple[list[RenderedObject], str | None]:
-        """Objects placed and rendered one at a time, each kept only if the visibility and
-        overlap rules still hold for all; and why fewer than ``count`` were kept, if so.
-        Candidate positions refused for range or size are counted in ``refusals``.
+        """Objects placed and rendered one at a time among those standing in ``image``, each kept
+        only if the visibility and overlap rules still hold for all; and why fewer than ``count``
+        were kept, if so. Candidate positions refused for range or size are counted in the
+        image's refusals.
 
         The outcome is that of trying candidates strictly one after another, but the candidates
         still missing are placed together (each as if those before it were kept) and rendered in
         one batch; at the first one rejected, the ones placed after it are dropped and the random
         generator is put back to where that rejection left it.
         """
-        space, params = prepared.space, self.params
+        prepared, lighting, refusals = image.prepared, image.lighting, image.refusals
+        space, params, first = prepared.space, self.params, len(image.standing)
         if count > 0 and (not space.surfaces or not draw.assets):
             return [], "no support surface" if not space.surfaces else "no objects to place"
-        accepted: list[RenderedObject] = []
+        accepted: list[RenderedObject] = list(image.standing)
         rejected: Counter[str] = Counter()
-        while len(accepted) < count:
+        while len(accepted) - first < count:
             placements, states, tallies, unplaced = [], [], [], None
-            while len(accepted) + len(placements) < count:
+            while len(accepted) + len(placements) - first < count:
                 placed = (*(o.placement for o in accepted), *placements)
-                asset = draw.next(len(placed), rng)
+                asset = draw.next(len(placed) - first, rng)
                 tallies.append(Counter())
                 with stage("placement"):
                     placement = place_asset(space, asset, rng, params.placement, placed, tallies[-1])
@@ -380,7 +422,7 @@ class Compositor:
             reason = None
             for tried, (candidate, state) in enumerate(zip(candidates, states, strict=True), start=1):
                 with stage("compose"):
-                    reason = rejection([*accepted, candidate], prepared.occlusion, params)
+                    reason = rejection([*accepted, candidate], prepared.occlusion, params, first)
                 if reason is not None:
                     rng.bit_generator.state = state
                     del tallies[tried:]
@@ -393,34 +435,26 @@ class Compositor:
                 continue
             rejected[reason] += 1
             if rejected.total() >= params.rejection_budget:
-                reasons = ", ".join(f"{n} {why}" for why, n in sorted(rejected.items()))
-                return accepted, (
-                    f"placed {len(accepted)} of {count}: {rejected.total()} candidates rejected ({reasons})"
-                )
-        return accepted, None
+                return accepted[first:], _shortfall(len(accepted) - first, count, rejected)
+        return accepted[first:], None
 
     def _accepted_in_range(
-        self,
-        prepared: PreparedScene,
-        draw: _Draw,
-        count: int,
-        rng: np.random.Generator,
-        lighting: Lighting,
-        refusals: Counter[str],
+        self, image: _Image, draw: _Draw, count: int, rng: np.random.Generator
     ) -> tuple[list[RenderedObject], str | None]:
         """As ``_accepted``, under ``params.visibility``: per object a target visible fraction
         drawn in the range, and of up to three rounds of ``visibility_candidates`` positions
         (placed and rendered together), the one nearest the target that keeps every object in
         range, with the overlap and minimum-visibility rules."""
-        space, params = prepared.space, self.params
+        prepared, lighting, refusals = image.prepared, image.lighting, image.refusals
+        space, params, first = prepared.space, self.params, len(image.standing)
         if count > 0 and (not space.surfaces or not draw.assets):
             return [], "no support surface" if not space.surfaces else "no objects to place"
         low, high = params.visibility
-        accepted: list[RenderedObject] = []
+        accepted: list[RenderedObject] = list(image.standing)
         rejected: Counter[str] = Counter()
-        while len(accepted) < count:
+        while len(accepted) - first < count:
             placed = tuple(o.placement for o in accepted)
-            asset = draw.next(len(placed), rng)
+            asset = draw.next(len(placed) - first, rng)
             target = float(rng.uniform(low, high))
             best, reason = None, f"no spot {low:.0%}-{high:.0%} visible"
             for _ in range(3):
@@ -441,7 +475,7 @@ class Compositor:
                     fits = [
                         (abs(visible_fractions(prepared.occlusion, [*accepted, c])[-1] - target), i)
                         for i, c in enumerate(candidates)
-                        if rejection([*accepted, c], prepared.occlusion, params) is None
+                        if rejection([*accepted, c], prepared.occlusion, params, first) is None
                     ]
                 if fits:
                     best = candidates[min(fits)[1]]
@@ -451,11 +485,8 @@ class Compositor:
                 continue
             rejected[reason] += 1
             if rejected.total() >= params.rejection_budget:
-                reasons = ", ".join(f"{n} {why}" for why, n in sorted(rejected.items()))
-                return accepted, (
-                    f"placed {len(accepted)} of {count}: {rejected.total()} candidates rejected ({reasons})"
-                )
-        return accepted, None
+                return accepted[first:], _shortfall(len(accepted) - first, count, rejected)
+        return accepted[first:], None
 
     def compose(
         self,

@@ -90,6 +90,8 @@ class JobConfig:
         previews: write preview pictures with boxes.
         method: "3d" (the compositor) or a 2D baseline variant such as "SP-BL-SS" (see
             scene3d.baseline.paste; then ``paste`` applies, ``composite`` does not).
+        distractors: object names (as ``assets``) placed unannotated in every image, as many as
+            ``composite.distractors_per_image`` (3D compositor only; see scene3d.pipeline.Compositor).
         composite: the 3D compositor's settings (scene3d.pipeline.CompositeParams).
         paste: the 2D baseline's settings (scene3d.baseline.paste.PasteParams).
     """
@@ -107,11 +109,16 @@ class JobConfig:
     method: str = setting(
         "3d", help="3d (the compositor) or a 2D baseline variant such as SP-BL-SS (see `compare`)"
     )
+    distractors: tuple[str, ...] = setting(
+        (), frames_only=True,
+        help="comma-separated object names placed in every image as unannotated clutter and occluders "
+        "(their count: --distractors-per-image)",
+    )  # fmt: skip
     composite: CompositeParams = nested(CompositeParams)
     paste: PasteParams = nested(PasteParams, option_prefix="paste")
 
     def __post_init__(self) -> None:
-        for name in ("scenes", "assets", "formats"):
+        for name in ("scenes", "assets", "formats", "distractors"):
             object.__setattr__(self, name, tuple(getattr(self, name)))
 
     def validate(self, where: str) -> None:
@@ -134,6 +141,11 @@ class JobConfig:
                 parse_variant(self.method)
             except InputError as error:
                 fail("method", f"{error.reason}, or 3d")
+            if self.distractors:
+                fail("distractors", "the 2D method pastes no distractors (use --method 3d)")
+        both = sorted(set(self.distractors) & set(self.assets))
+        if both:
+            fail("distractors", f"{', '.join(both)} is also an annotated object (in assets)")
 
     def to_json(self) -> dict:
         """The config as plain JSON values (the job file's tree)."""
@@ -157,7 +169,7 @@ RENAMED_KEYS = {
 }
 """The flat keys of earlier job files -> where the setting is in the tree (refused, named)."""
 
-_LIST_KEYS = ("scenes", "assets", "formats")
+_LIST_KEYS = ("scenes", "assets", "formats", "distractors")
 
 
 def read_config(path: Path) -> dict:
@@ -243,8 +255,11 @@ class _Worker:
         self.config = config
         self.data = data
         self.assets: list[ObjectAsset] = catalog.load_objects(list(config.assets), data)
+        self.distractors = (
+            tuple(catalog.load_objects(list(config.distractors), data)) if config.distractors else ()
+        )
         if config.method == "3d":
-            for asset in self.assets:  # the stable poses, once per worker before the first image
+            for asset in (*self.assets, *self.distractors):  # stable poses, once per worker
                 asset.resting_poses  # noqa: B018
         self.compositor: Compositor | None = None
         self.scenes: collections.OrderedDict[str, _UsableScene | _UnusableScene] = collections.OrderedDict()
@@ -284,7 +299,7 @@ class _Worker:
         prepared = self.prepare(ref)
         assert isinstance(prepared, _UsableScene), "only usable scenes get images"
         if self.compositor is None:
-            self.compositor = Compositor(PyrenderRenderer(), self.config.composite)
+            self.compositor = Compositor(PyrenderRenderer(), self.config.composite, self.distractors)
         seed = [self.config.seed, index]
         rng = np.random.default_rng(seed)
         if self.config.method == "3d":
@@ -444,6 +459,7 @@ class _Brief:
     placement_refusals: dict[str, int]
     category_ids: tuple[int, ...]
     visible_fractions: tuple[float, ...]
+    distractors: int
 
     @classmethod
     def of(cls, record: dict) -> _Brief:
@@ -456,6 +472,7 @@ class _Brief:
             record["placement_refusals"],
             tuple(a["category_id"] for a in record["coco_annotations"]),
             tuple(a["visib_fract"] for a in record["coco_annotations"]),
+            record.get("distractors_placed", 0),
         )
 
 
@@ -496,6 +513,8 @@ def _summary(records: list[_Brief], spec: DatasetSpec, config: JobConfig, skippe
         "positions_refused": dict(sorted(refusals.items())),
         "scenes_skipped": dict(sorted(skipped.items())),
     }
+    if config.distractors:
+        summary["distractors_placed"] = sum(r.distractors for r in records)
     if config.composite.visibility is not None and config.method == "3d":
         fractions = [f for r in records for f in r.visible_fractions]
         summary["visibility"] = visibility_summary(fractions, config.composite.visibility)
@@ -549,7 +568,9 @@ def generate(
     config.validate("config")
     refs = expand_scenes(config.scenes, data)
     assets = catalog.load_objects(list(config.assets), data)
-    check_apart(out, input_folders(refs, config.assets, data))
+    if config.distractors:
+        catalog.load_objects(list(config.distractors), data)  # every name known, before anything is written
+    check_apart(out, input_folders(refs, (*config.assets, *config.distractors), data))
     job = _Job(config, refs, assets, data, execution)
     if writes_in_place(out, resume, overwrite):
         return _generate_into(Path(out), resume, job)
@@ -580,7 +601,7 @@ def _generate_into(out: Path, resume: bool, job: _Job) -> dict:
                     f"has the id {scene_id!r}, as {first[scene_id]} has: a job's scenes need distinct ids",
                 )
         scene_ids = tuple(scene_id for scene_id, _ in checks)
-        inputs = _fingerprints(refs, config.assets, data)
+        inputs = _fingerprints(refs, (*config.assets, *config.distractors), data)
         done = _prepare_output(out, config, inputs, resume, "bop" in config.formats)
         # grouped by scene, so each worker analyses a scene once per group (the bytes do not
         # depend on the order)

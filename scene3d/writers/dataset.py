@@ -5,6 +5,7 @@ Layout::
     OUT/images/000000.png      composite colour (8-bit RGB PNG)
     OUT/instances/000000.png   instance map (16-bit PNG; 0 = background, k = instance_id k)
     OUT/depth/000000.png       composite depth (16-bit PNG, millimetres, 0 = no reading)
+    OUT/distractors/000000.png with distractors: their visible pixels (8-bit, 255), instances 1..n
     OUT/previews/000000.jpg    composite with boxes, for people (JPEG; unless turned off)
     OUT/records/000000.json    everything the finished files need of image 0 (written last)
     OUT/coco.json              annotations (see scene3d.writers.coco)
@@ -134,6 +135,9 @@ def encode_image(index: int, composite: Composite, seed: list[int], spec: Datase
         f"instances/{stem}.png": encode_png(composite.instances.astype(np.uint16)),
         f"depth/{stem}.png": depth_png,
     }
+    if composite.distractors:
+        distractor = (composite.instances > 0) & (composite.instances <= composite.distractors)
+        files[f"distractors/{stem}.png"] = _mask_png(distractor)
     if spec.previews:
         files[f"previews/{stem}.jpg"] = encode_jpeg(draw_preview(composite.rgb, annotations))
     if "yolo" in spec.formats:
@@ -144,9 +148,10 @@ def encode_image(index: int, composite: Composite, seed: list[int], spec: Datase
         "index": index,
         "scene_id": composite.scene_id,
         "seed": seed,
-        "objects_placed": len(composite.placements),
+        "objects_placed": len(composite.placements) - composite.distractors,
         "shortfall_reason": composite.shortfall_reason,
         "placement_refusals": composite.placement_refusals,
+        **({"distractors_placed": composite.distractors} if composite.distractors else {}),
         "coco_image": coco_image(index, w, h, composite.scene_id, seed),
         "coco_annotations": [
             coco_annotation(a, 0, index, spec.categories.index(a.category) + 1, MIN_VISIB_FRACT)

@@ -1,0 +1,83 @@
+"""Distractors: unannotated objects placed and rendered like the others (they occlude, appear in the
+depth and instance maps) and written to no annotation file, only as their own mask."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from scene3d.geometry import analyse_scene
+from scene3d.io.catalog import load_objects, load_scene
+from scene3d.io.images import read_image
+from scene3d.pipeline import CompositeParams, Compositor
+
+from tests_support import run_cli
+
+pytestmark = pytest.mark.slow  # composites (see docs/testing.md)
+
+
+def test_distractors_hide_annotated_objects_and_are_not_annotated(renderer) -> None:
+    scene = load_scene("demo_kitchen_0001")
+    compositor = Compositor(
+        renderer, CompositeParams(distractors_per_image=6), tuple(load_objects(["cereal_box", "bottle"]))
+    )
+    prepared = compositor.prepare(scene, analyse_scene(scene))
+    assets = load_objects(["soda_can", "mug"])
+    hidden_by_distractors = 0
+    for index in range(4):
+        composite = compositor.make(prepared, assets, 4, np.random.default_rng([2, index]))
+        first = composite.distractors
+        assert first >= 3 and len(composite.placements) == first + 4
+        assert {p.asset.category for p in composite.placements[:first]} <= {"cereal_box", "bottle"}
+        assert {a.category for a in composite.annotations} <= {"can", "mug"}
+        assert all(a.instance_id > first for a in composite.annotations)
+        assert np.isin(np.arange(1, first + 1), composite.instances).any()  # they are drawn
+        distractor_pixels = (composite.instances > 0) & (composite.instances <= first)
+        for annotation in composite.annotations:
+            hidden = annotation.amodal_mask & ~annotation.mask
+            hidden_by_distractors += int(np.count_nonzero(hidden & distractor_pixels) > 0)
+    assert hidden_by_distractors >= 1, "some annotated object is partly hidden by a distractor"
+
+
+def test_distractors_are_in_no_annotation_file_but_their_own_mask(capsys, tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    args = ["place", "--scene", "demo_kitchen_0001", "--assets", "soda_can,mug", "--images", "2"]
+    args += ["--per-image", "3", "--distractors", "bottle", "--distractors-per-image", "4"]
+    code, printed, _ = run_cli(
+        capsys, *args, "--formats", "coco,yolo,voc,bop", "--no-compare", "--out", str(out)
+    )
+    assert code == 0 and "of 6 objects placed" in printed
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["distractors_placed"] >= 4 and set(summary["instances_per_category"]) <= {"can", "mug"}
+    coco = json.loads((out / "coco.json").read_text())
+    assert {c["name"] for c in coco["categories"]} == {"can", "mug"}
+    assert all(a["asset"] != "bottle" for a in coco["annotations"])
+    assert "bottle" not in (out / "data.yaml").read_text()
+    assert all("bottle" not in p.read_text() for p in (out / "voc").iterdir())
+    models = json.loads((out / "bop" / "models" / "models_info.json").read_text())
+    assert len(models) == len(load_objects(["soda_can", "mug"]))
+    for index in range(2):
+        instances = read_image(out / "instances" / f"{index:06d}.png")
+        mask = read_image(out / "distractors" / f"{index:06d}.png") > 0
+        record = json.loads((out / "records" / f"{index:06d}.json").read_text())
+        first = record["distractors_placed"]
+        assert np.array_equal(mask, (instances > 0) & (instances <= first))
+        assert min(a["instance_id"] for a in record["coco_annotations"]) > first
+
+
+@pytest.mark.parametrize(
+    ("extra", "problem"),
+    [
+        (["--distractors", "mug"], "distractors: mug is also an annotated object"),
+        (["--distractors", "bottle", "--method", "SP-BL-SS"], "the 2D method pastes no distractors"),
+        (["--distractors", "no_such_thing"], "object 'no_such_thing': unknown object"),
+    ],
+)
+def test_a_distractor_that_cannot_be_used_is_one_line(capsys, tmp_path: Path, extra, problem) -> None:
+    args = ["place", "--scene", "demo_kitchen_0001", "--assets", "soda_can,mug", "--no-compare"]
+    code, _, err = run_cli(capsys, *args, *extra, "--out", str(tmp_path / "o"))
+    assert code == 2 and err.count("\n") == 1 and problem in err
+    assert not (tmp_path / "o").exists()
