@@ -18,8 +18,12 @@ method gets the same backgrounds, objects, image count, objects per image and se
 - SP-BL-SF: the strongest 2D variant (support-surface pixels, Poisson blending, depth scale with
   the focal lengths corrected), pasting one of 72 rendered views per object;
 - ``--full`` adds RP-SI-RS (random position and scale, plain paste: objects rendered and
-  pasted on photographs) and one ablation row per part of the 3D compositor: scene occlusion
-  off, contact shadows off, colour matching off, sensor blur and noise off.
+  pasted on photographs), one ablation row per part of the 3D compositor (scene occlusion off,
+  contact shadows off, colour matching off, sensor blur and noise off) and one row per option
+  the 3D compositor offers beyond its defaults: occlusion on request (every object 30-100%
+  visible) and distractors (three of the YCB groceries of ``--realdata``'s meshes/ per image,
+  unannotated). ``--methods NAME ...`` runs only those rows (and 3D, which every row is
+  compared with), with ``--seeds`` for 3D.
 
 Every model is the same detector with the same budget: CenterNet on an ImageNet-pretrained
 EfficientNet-Lite0 (scene3d.detection.lite0), at half the images' resolution, trained with
@@ -59,6 +63,18 @@ BUILT_IN_ROOMS = (KITCHEN_ID, DINING_ID, OFFICE_ID, SHELF_ID)
 REALDATA = Path(__file__).resolve().parents[2] / "shared" / "realdata"
 """The shared real data beside the repository."""
 
+YCB_DISTRACTORS = {
+    "ycb_cracker_box": "ycb_household/003_cracker_box/model.gltf",
+    "ycb_sugar_box": "ycb_household/004_sugar_box/model.gltf",
+    "ycb_tomato_soup_can": "ycb_household/005_tomato_soup_can/model.gltf",
+    "ycb_mustard_bottle": "ycb_household/006_mustard_bottle/model.gltf",
+    "ycb_gelatin_box": "ycb_household/009_gelatin_box/model.gltf",
+    "ycb_potted_meat_can": "ycb_household/010_potted_meat_can/model.gltf",
+    "ycb_banana": "ycb_banana/textured_simple_reoriented.obj",
+}
+"""Real scanned groceries of ``--realdata``'s meshes/ (YCB, metres), imported as distractors."""
+DISTRACTORS = sorted(YCB_DISTRACTORS)
+
 # name -> how its training sets differ from the default 3D job (job-file settings)
 METHODS = {
     "3D": {},
@@ -68,6 +84,8 @@ METHODS = {
     "3D, no contact shadows": {"composite": {"shadow": 0.0}},
     "3D, no colour match": {"composite": {"colour_match": 0.0}},
     "3D, no sensor blur/noise": {"composite": {"blur_noise": False}},
+    "3D, visibility 0.3-1.0": {"composite": {"visibility": [0.3, 1.0]}},
+    "3D, distractors": {"distractors": DISTRACTORS, "composite": {"distractors_per_image": 3}},
 }
 HEADLINE_METHODS = ("3D", "SP-BL-SF")
 
@@ -187,8 +205,11 @@ def main() -> None:
     )
     parser.add_argument("--iterations", type=int, help="training iterations per model (default: the plan's)")
     parser.add_argument("--images", type=int, help="composites per training set (default: the plan's)")
+    parser.add_argument("--methods", nargs="+", choices=list(METHODS), help="only these rows (and 3D)")
     args = parser.parse_args()
     plan = QUICK if args.quick else FULL if args.full else HEADLINE
+    if args.methods:
+        plan = dataclasses.replace(plan, methods=("3D", *(m for m in args.methods if m != "3D")))
     overrides = {"seeds": tuple(args.seeds or ()), "iterations": args.iterations, "train_images": args.images}
     plan = dataclasses.replace(plan, **{k: v for k, v in overrides.items() if v})
     out, clock = args.out, Clock()
@@ -208,6 +229,13 @@ def main() -> None:
     cached(out, "objects", {"models": str((args.real_test / "models").resolve()), "ids": ids},
            lambda: run("--data-dir", str(data), "objects", "import", "bop", str(args.real_test / "models"),
                        "--ids", id_list, "--overwrite"))  # fmt: skip
+    if any("distractors" in METHODS[name] for name in plan.methods):
+        meshes = args.realdata / "meshes"
+        for name, relative in YCB_DISTRACTORS.items():
+            cached(out, f"distractor_{name}", {"mesh": str((meshes / relative).resolve())},
+                   lambda n=name, r=relative: run("--data-dir", str(data), "objects", "import", "mesh",
+                                                  str(meshes / r), "--unit", "m", "--name", n,
+                                                  "--category", n, "--overwrite"))  # fmt: skip
     with tempfile.TemporaryDirectory() as temp:
         real, skipped = import_real_backgrounds(args.realdata, data, Path(temp))
     if plan.max_backgrounds:
@@ -238,13 +266,15 @@ def main() -> None:
     training = TrainParams(iterations=plan.iterations, batch=plan.batch, lr=plan.lr, model="centernet_lite0",
                            width=plan.width, augment=plan.augment)  # fmt: skip
     others = tuple(n for n in plan.methods if n != "3D")
+    if not others:
+        sys.exit("--methods: name at least one row besides 3D")
     experiment = Experiment(
         train_sets=train_sets,
         tests={"real photos": test},
         seeds=plan.seeds,
         seeds_of={n: plan.ablation_seeds for n in plan.methods if n not in HEADLINE_METHODS},
         training=training,
-        difference=("3D", "SP-BL-SF"),
+        difference=("3D", others[0]),
         against=others[1:],
         bootstrap_resamples=plan.resamples,
     )
