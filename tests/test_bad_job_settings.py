@@ -6,12 +6,18 @@ no traceback or warning, nothing written."""
 from __future__ import annotations
 
 import os
-import warnings
 from pathlib import Path
 
 import pytest
 
-from tests_support import SHELF, data_args, listing, one_line_error, place, run_cli
+from tests_support import (
+    SHELF,
+    assert_refused_in_one_line,
+    data_args,
+    one_line_error,
+    place,
+    run_cli,
+)
 
 
 @pytest.mark.parametrize(
@@ -106,16 +112,7 @@ def test_no_traceback_and_no_warning_where_one_line_is_promised(
     capsys, tmp_path: Path, monkeypatch, name: str
 ) -> None:
     monkeypatch.chdir(tmp_path)
-    args, names, problem = ONE_LINE_NO_WARNING[name](tmp_path)
-    before = listing(tmp_path)
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("ignore")
-        warnings.simplefilter("always", RuntimeWarning)  # numpy's overflow warnings
-        code, out, err = run_cli(capsys, *args)
-    assert [str(w.message) for w in caught] == []
-    assert code == 2 and out == "", err
-    one_line_error(err, names, problem)
-    assert listing(tmp_path) == before, "bad input must leave nothing behind"
+    assert_refused_in_one_line(capsys, tmp_path, ONE_LINE_NO_WARNING[name], no_warning=True)
 
 
 WRONG_INPUT = {
@@ -131,12 +128,7 @@ WRONG_INPUT = {
 @pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(WRONG_INPUT))
 def test_wrong_input_is_refused_in_one_line(capsys, tmp_path: Path, name: str) -> None:
-    args, names, problem = WRONG_INPUT[name](tmp_path)
-    before = listing(tmp_path)
-    code, out, err = run_cli(capsys, *args)
-    assert code == 2 and out == "", err
-    one_line_error(err, names, problem)
-    assert listing(tmp_path) == before
+    assert_refused_in_one_line(capsys, tmp_path, WRONG_INPUT[name])
 
 
 def test_a_yaml_alias_bomb_is_refused_in_a_short_line(capsys, tmp_path: Path) -> None:

@@ -17,7 +17,13 @@ import trimesh
 import yaml
 from PIL import Image
 
-from tests_support import data_args, listing, one_line_error, png_declaring, run_cli
+from tests_support import (
+    assert_refused_in_one_line,
+    data_args,
+    one_line_error,
+    png_declaring,
+    run_cli,
+)
 
 
 def write_obj(path: Path, vertices: list, faces: list) -> Path:
@@ -147,12 +153,7 @@ WRONG_INPUT = {
 @pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(WRONG_INPUT))
 def test_wrong_input_is_refused_in_one_line(capsys, tmp_path: Path, name: str) -> None:
-    args, names, problem = WRONG_INPUT[name](tmp_path)
-    before = listing(tmp_path)
-    code, out, err = run_cli(capsys, *args)
-    assert code == 2 and out == "", err
-    one_line_error(err, names, problem)
-    assert listing(tmp_path) == before
+    assert_refused_in_one_line(capsys, tmp_path, WRONG_INPUT[name])
 
 
 @pytest.mark.slow

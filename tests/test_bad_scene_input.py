@@ -15,9 +15,9 @@ import pytest
 from tests_support import (
     JOB,
     SHELF,
+    assert_refused_in_one_line,
     data_args,
     edit_spec,
-    listing,
     one_line_error,
     place,
     png_declaring,
@@ -55,16 +55,7 @@ def test_no_traceback_and_no_warning_where_one_line_is_promised(
     capsys, tmp_path: Path, monkeypatch, name: str
 ) -> None:
     monkeypatch.chdir(tmp_path)
-    args, names, problem = ONE_LINE_NO_WARNING[name](tmp_path)
-    before = listing(tmp_path)
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("ignore")
-        warnings.simplefilter("always", RuntimeWarning)  # numpy's overflow warnings
-        code, out, err = run_cli(capsys, *args)
-    assert [str(w.message) for w in caught] == []
-    assert code == 2 and out == "", err
-    one_line_error(err, names, problem)
-    assert listing(tmp_path) == before, "bad input must leave nothing behind"
+    assert_refused_in_one_line(capsys, tmp_path, ONE_LINE_NO_WARNING[name], no_warning=True)
 
 
 def duplicate_depth_key(tmp: Path) -> tuple[list[str], str, str]:
@@ -111,12 +102,7 @@ WRONG_INPUT = {
 @pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(WRONG_INPUT))
 def test_wrong_input_is_refused_in_one_line(capsys, tmp_path: Path, name: str) -> None:
-    args, names, problem = WRONG_INPUT[name](tmp_path)
-    before = listing(tmp_path)
-    code, out, err = run_cli(capsys, *args)
-    assert code == 2 and out == "", err
-    one_line_error(err, names, problem)
-    assert listing(tmp_path) == before
+    assert_refused_in_one_line(capsys, tmp_path, WRONG_INPUT[name])
 
 
 @pytest.mark.slow

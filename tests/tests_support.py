@@ -11,6 +11,7 @@ import signal
 import struct
 import threading
 import time
+import warnings
 import zlib
 from collections.abc import Callable, Iterator
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
@@ -265,6 +266,23 @@ def one_line_error(err: str, *fragments: str) -> None:
     assert err.count("\n") == 1 and err.startswith("scene3d"), err
     for fragment in fragments:
         assert fragment in err, err
+
+
+def assert_refused_in_one_line(capsys, tmp_path: Path, case, no_warning: bool = False) -> None:
+    """Run a bad-input ``case`` (a function of the temporary folder giving the command line, then
+    fragments the error line must hold): exit status 2, one line naming them, nothing on stdout
+    and nothing left behind; with ``no_warning``, not one of numpy's overflow warnings either."""
+    args, names, problem = case(tmp_path)
+    before = listing(tmp_path)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("ignore")
+        warnings.simplefilter("always", RuntimeWarning)  # numpy's overflow warnings
+        code, out, err = run_cli(capsys, *args)
+    if no_warning:
+        assert [str(w.message) for w in caught] == []
+    assert code == 2 and out == "", err
+    one_line_error(err, names, problem)
+    assert listing(tmp_path) == before, "bad input must leave nothing behind"
 
 
 def listing(root: Path) -> dict[str, bytes]:
