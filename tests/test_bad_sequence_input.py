@@ -37,11 +37,11 @@ def test_a_sequence_asked_for_more_objects_than_fit_stops_and_says_so(
         "--scene",
         str(scene),
         "--per-image",
-        "100000",
+        "1000",
         "--no-previews",
         "--out",
         str(tmp_path / "o"),
     ]
     code, _, err = run_cli(capsys, *args)
     assert code == 0, err
-    assert "of 100000 objects placed: the surfaces seen had no free spot for more" in err
+    assert "of 1000 objects placed: the surfaces seen had no free spot for more" in err
