@@ -121,10 +121,17 @@ def out_of_range(value: object, low: float | None, high: float | None, choices: 
     if (low is None or value >= low) and (high is None or value <= high):
         return None
     if high is None:
-        return f"must be at least {low:g}, got {value:g}"
+        return f"must be at least {_exact(low)}, got {_exact(value)}"
     if low is None:
-        return f"must be at most {high:g}, got {value:g}"
-    return f"must be between {low:g} and {high:g}, got {value:g}"
+        return f"must be at most {_exact(high)}, got {_exact(value)}"
+    return f"must be between {_exact(low)} and {_exact(high)}, got {_exact(value)}"
+
+
+def _exact(number: float) -> str:
+    """A number as written, never rounded to look like a limit (1.0000001, 10000001, 0.5, 1e-06)."""
+    if isinstance(number, int) or (float(number).is_integer() and abs(number) < 1e15):
+        return str(int(number))
+    return repr(float(number))
 
 
 def plain(value: Any) -> Any:
@@ -141,6 +148,18 @@ def plain(value: Any) -> Any:
     if isinstance(value, dict):
         return {k: plain(v) for k, v in value.items()}
     return value
+
+
+def changed_keys(record: object, default: object, prefix: str = "") -> list[str]:
+    """The keys (dotted, after ``prefix``) where the settings ``record`` differs from ``default``."""
+    keys = []
+    for f in dataclasses.fields(record):
+        value, base = getattr(record, f.name), getattr(default, f.name)
+        if dataclasses.is_dataclass(value):
+            keys += changed_keys(value, base, f"{prefix}{f.name}.")
+        elif value != base:
+            keys.append(prefix + f.name)
+    return keys
 
 
 def frames_only_changed(record: object, prefix: str = "") -> list[str]:
@@ -275,7 +294,7 @@ def coerce(hint: Any, value: object, where: str, key: str) -> Any:
     if hint is float:
         if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
             raise wrong()
-        return float(value)
+        return float(value) + 0.0  # -0.0 is 0.0: one setting, one spelling
     if hint is str:
         if not isinstance(value, str):
             raise wrong()

@@ -74,6 +74,7 @@ def test_distractors_are_in_no_annotation_file_but_their_own_mask(capsys, tmp_pa
         (["--distractors", "mug"], "distractors: mug is also an annotated object"),
         (["--distractors", "bottle", "--method", "SP-BL-SS"], "the 2D method pastes no distractors"),
         (["--distractors", "no_such_thing"], "object 'no_such_thing': unknown object"),
+        (["--distractors", "soda_can_1"], "has the category 'can' of an annotated object"),
     ],
 )
 def test_a_distractor_that_cannot_be_used_is_one_line(capsys, tmp_path: Path, extra, problem) -> None:
@@ -81,3 +82,25 @@ def test_a_distractor_that_cannot_be_used_is_one_line(capsys, tmp_path: Path, ex
     code, _, err = run_cli(capsys, *args, *extra, "--out", str(tmp_path / "o"))
     assert code == 2 and err.count("\n") == 1 and problem in err
     assert not (tmp_path / "o").exists()
+
+
+def test_the_comparison_refuses_what_it_would_not_honour(capsys, tmp_path: Path) -> None:
+    base = ["--scene", "demo_kitchen_0001", "--assets", "soda_can", "--distractors", "bottle"]
+    code, _, err = run_cli(capsys, "place", *base, "--out", str(tmp_path / "a"))
+    assert code == 2 and "places none; add --no-compare" in err
+    code, _, err = run_cli(capsys, "compare", *base, "--out", str(tmp_path / "b"))
+    assert code == 2 and err.count("\n") == 1 and "--distractors" in err
+    code, _, err = run_cli(
+        capsys, "compare", "--scene", "demo_kitchen_0001", "--formats", "yolo", "--out", str(tmp_path / "c")
+    )
+    assert code == 2 and "compare writes COCO and previews" in err
+    assert not any((tmp_path / n).exists() for n in "abc")
+
+
+def test_more_distractors_than_fit_are_counted_and_said(capsys, tmp_path: Path) -> None:
+    args = ["place", "--scene", "demo_kitchen_0001", "--assets", "soda_can", "--per-image", "1"]
+    args += ["--distractors", "mug", "--distractors-per-image", "300", "--no-compare"]
+    code, _, err = run_cli(capsys, *args, "--out", str(tmp_path / "o"))
+    summary = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert code == 0 and summary["distractors_asked"] == 300 > summary["distractors_placed"] > 10
+    assert f"{summary['distractors_placed']} of 300 distractors placed" in err

@@ -7,6 +7,7 @@ import argparse
 import dataclasses
 import enum
 import typing
+from pathlib import Path
 
 import pytest
 
@@ -17,6 +18,8 @@ from scene3d.jobs.generate import JobConfig, make_config
 from scene3d.jobs.sequence import SequenceConfig
 from scene3d.pipeline import CompositeParams
 from scene3d.settings import check_ranges, from_mapping, setting, user_settings
+
+from tests_support import run_cli
 
 JOB_COMMANDS = ("place", "compare", "generate")
 
@@ -29,6 +32,8 @@ def option_value(item) -> list[str]:
         return [list(item.hint)[-1].value]
     if item.choices:
         return [item.choices[-1]]
+    if tuple[float, float] in (item.hint, *typing.get_args(item.hint)):
+        return ["0.3-0.7"]
     if typing.get_origin(item.hint) is tuple:
         return ["coco"]
     if item.hint is str:
@@ -61,6 +66,8 @@ def test_a_video_is_not_offered_what_means_nothing_in_a_world() -> None:
         "composite.placement.positions",
         "composite.min_visible",
         "composite.max_overlap",
+        "composite.visibility",
+        "composite.distractors_per_image",
     }
     with pytest.raises(SystemExit):
         parsed("sequence", "--min-visible", "0.5")
@@ -121,3 +128,45 @@ def test_a_new_setting_declared_in_its_record_appears_everywhere_by_itself() -> 
         check_ranges(
             from_mapping(job, {"scenes": ["x"], "composite": {"object_gamma": 3}}, "job.yaml"), "job.yaml"
         )
+
+
+def test_the_2d_method_refuses_settings_of_the_3d_compositor() -> None:
+    with pytest.raises(InputError, match=r"composite.visibility: a 3D compositor setting"):
+        make_config({"scenes": ["x"], "method": "SP-BL-SS", "composite": {"visibility": [0.3, 0.7]}}, "t")
+    config = make_config({"scenes": ["x"], "method": "SP-BL-SS", "paste": {"max_overlap": 0.2}}, "t")
+    assert config.paste.max_overlap == 0.2
+
+
+def test_a_job_file_names_misplaced_keys_and_defers_rules_between_settings(capsys, tmp_path: Path) -> None:
+    job = tmp_path / "job.yaml"
+    job.write_text("scenes: [demo_kitchen_0001]\nmin_visible: 0.3\n")
+    code, _, err = run_cli(capsys, "generate", "--config", str(job), "--out", str(tmp_path / "a"))
+    assert code == 2 and "min_visible: belongs at composite.min_visible" in err
+    job.write_text("scenes: [demo_kitchen_0001]\nworkers: 2\n")
+    code, _, err = run_cli(capsys, "generate", "--config", str(job), "--out", str(tmp_path / "a"))
+    assert code == 2 and "known: assets, composite, distractors, formats, images, method, paste," in err
+    assert "objects_per_image" not in err
+    job.write_text(
+        "scenes: [demo_kitchen_0001]\nimages: 1\nper_image: 1\ncomposite: {visibility: [0.05, 0.7]}\n"
+    )
+    code, _, err = run_cli(capsys, "generate", "--config", str(job), "--out", str(tmp_path / "a"))
+    assert code == 2 and "below min_visible 0.1" in err
+    code, _, err = run_cli(
+        capsys, "generate", "--config", str(job), "--min-visible", "0.05", "--out", str(tmp_path / "b")
+    )
+    assert code == 0, err
+
+
+def test_numbers_are_read_as_written() -> None:
+    with pytest.raises(SystemExit):
+        parsed("generate", "--images", "1_0")
+    with pytest.raises(SystemExit):
+        parsed("generate", "--per-image", "\u0663")
+    node = given_settings(parsed("generate", "--shadow", "-0", "--upright", "-0.0"), {})
+    assert (
+        str(node["composite"]["shadow"]) == "0.0" and str(node["composite"]["placement"]["upright"]) == "0.0"
+    )
+    file_zero = make_config({"scenes": ["x"], "composite": {"shadow": -0.0}}, "t")
+    assert str(file_zero.composite.shadow) == "0.0"
+    with pytest.raises(InputError, match=r"got 1.0000001"):
+        make_config({"scenes": ["x"], "composite": {"colour_match": 1.0000001}}, "t")

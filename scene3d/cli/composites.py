@@ -190,6 +190,12 @@ def _report(summary: dict, out: Path) -> None:
         print(f"scene3d: {count} image(s) short of objects: {reason}", file=sys.stderr)
     for reason, count in summary["positions_refused"].items():
         print(f"scene3d: note: {count} candidate position(s) refused: {reason}", file=sys.stderr)
+    if summary.get("distractors_placed", 0) < summary.get("distractors_asked", 0):
+        print(
+            f"scene3d: note: {summary['distractors_placed']} of {summary['distractors_asked']} distractors "
+            "placed: the surfaces had no free spot for more",
+            file=sys.stderr,
+        )
     visibility = summary.get("visibility")
     if visibility is not None:
         low, high = visibility["asked"]
@@ -229,15 +235,29 @@ def _job_inputs(config: JobConfig, data: Path | None) -> list[Path]:
     return input_folders(expand_scenes(config.scenes, data), config.assets, data)
 
 
+def _check_comparable(config: JobConfig, command: str) -> None:
+    """InputError for settings the comparison with the 2D baseline would not honour."""
+    hint = "; add --no-compare" if command == "place" else ""
+    if config.distractors:
+        raise InputError("--distractors", f"the comparison with the 2D baseline places none{hint}")
+    if config.method != "3d":
+        raise InputError("--method", f"the comparison runs the 3D compositor against --variants{hint}")
+    if command == "compare" and (config.formats != ("coco",) or not config.previews):
+        raise InputError("--formats/--no-previews", "compare writes COCO and previews for its report")
+
+
 def _place(args: argparse.Namespace) -> int:
     check_output_dir(args.out, args.overwrite)
     config = make_config(_config_values(args, {"scenes": [args.scene]}), "command line")
+    if args.compare:
+        _check_comparable(config, "place")
     check_apart(args.out, _job_inputs(config, args.data_dir))
     variants = _variants(args.variants) if args.compare else []
     with staged_dir(args.out, args.overwrite) as staging:
         summary = generate(config, staging, overwrite=True, data=args.data_dir)
         if summary["objects_placed"] == 0:
-            raise InputError(args.scene, "no object could be placed on its support surfaces")
+            why = next(iter(summary["shortfall_reasons"]), "no free spot on its support surfaces")
+            raise InputError(args.scene, f"no object could be placed ({why})")
         _report(summary, args.out)
         if args.compare:
             _comparison(config, variants, staging / "compare", args.data_dir)
@@ -284,6 +304,7 @@ def _sequence(args: argparse.Namespace) -> int:
 def _compare(args: argparse.Namespace) -> int:
     check_output_dir(args.out, args.overwrite)
     config = make_config(_config_values(args, {"scenes": [args.scene]}), "command line")
+    _check_comparable(config, "compare")
     check_apart(args.out, _job_inputs(config, args.data_dir))
     variants = _variants(args.variants)
     with staged_dir(args.out, args.overwrite) as staging:

@@ -6,6 +6,7 @@ import argparse
 import copy
 import enum
 import math
+import re
 import typing
 from collections.abc import Callable
 from pathlib import Path
@@ -39,14 +40,19 @@ def size_arg(text: str) -> tuple[int, int]:
     return int(parts[0]), int(parts[1])  # bounded by TrainParams.validate, as in YAML
 
 
+INTEGER = re.compile(r"[+-]?[0-9]+")
+"""An integer as the command line takes one: ASCII digits (no ``1_0``, no other scripts' digits)."""
+DECIMAL = re.compile(r"[+-]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?")
+"""A number as the command line takes one: decimal, optionally with an exponent."""
+
+
 def bounded_int(low: int, high: int) -> Callable[[str], int]:
     """An argparse type: an integer from ``low`` to ``high``, the bounds said in the message."""
 
     def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected an integer, got {excerpt(text)}") from None
+        if not INTEGER.fullmatch(text):
+            raise argparse.ArgumentTypeError(f"expected an integer, got {excerpt(text)}")
+        value = int(text)
         if not low <= value <= high:
             raise argparse.ArgumentTypeError(f"must be {low}-{high}, got {excerpt(text)}")
         return value
@@ -62,10 +68,9 @@ def _number(hint: type, low: float | None, high: float | None) -> Callable[[str]
     """An argparse type: a finite ``hint`` (int or float) within ``low``-``high`` (inclusive)."""
 
     def parse(text: str) -> float | int:
-        try:
-            value = hint(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected {describe(hint)}, got {excerpt(text)}") from None
+        if not (INTEGER if hint is int else DECIMAL).fullmatch(text):
+            raise argparse.ArgumentTypeError(f"expected {describe(hint)}, got {excerpt(text)}")
+        value = hint(text) + (0.0 if hint is float else 0)  # -0.0 is 0.0: one setting, one spelling
         if isinstance(value, float) and not math.isfinite(value):
             raise argparse.ArgumentTypeError(f"expected a finite number, got {excerpt(text)}")
         reason = out_of_range(value, low, high, None)

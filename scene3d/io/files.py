@@ -287,9 +287,10 @@ def read_yaml(path: Path) -> object:
         raise InputError(path, f"not valid YAML ({one_line(str(error), 100)})") from None
 
 
-def read_settings(path: Path, known: set[str], what: str) -> dict:
+def read_settings(path: Path, known: set[str], what: str, shown: set[str] | None = None) -> dict:
     """A YAML file's mapping of settings (empty file: {}), its keys all in ``known``; InputError
-    naming the file if read_yaml refuses it, it is not a mapping, or it has unknown keys."""
+    naming the file if read_yaml refuses it, it is not a mapping, or it has unknown keys (the
+    message lists ``shown``, by default ``known``)."""
     values = read_yaml(path)
     if values is None:
         return {}
@@ -297,8 +298,9 @@ def read_settings(path: Path, known: set[str], what: str) -> dict:
         raise InputError(path, f"must be a mapping of {what}")
     unknown = sorted(key_text(key) for key in values if key not in known)
     if unknown:
-        shown = ", ".join(unknown[:5]) + (f" and {len(unknown) - 5} more" if len(unknown) > 5 else "")
-        raise InputError(path, f"unknown key(s) {shown} (known: {', '.join(sorted(known))})")
+        more = f" and {len(unknown) - 5} more" if len(unknown) > 5 else ""
+        listed = ", ".join(sorted(known if shown is None else shown))
+        raise InputError(path, f"unknown key(s) {', '.join(unknown[:5])}{more} (known: {listed})")
     return values
 
 

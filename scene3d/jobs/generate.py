@@ -53,7 +53,7 @@ from scene3d.objects import ObjectAsset
 from scene3d.pipeline import CompositeParams, Compositor, PreparedScene
 from scene3d.render import PyrenderRenderer
 from scene3d.scene import Scene
-from scene3d.settings import check_ranges, from_mapping, nested, plain, setting
+from scene3d.settings import changed_keys, check_ranges, from_mapping, nested, plain, setting, user_settings
 from scene3d.timing import stage
 from scene3d.writers.dataset import (
     FORMATS,
@@ -121,8 +121,10 @@ class JobConfig:
         for name in ("scenes", "assets", "formats", "distractors"):
             object.__setattr__(self, name, tuple(getattr(self, name)))
 
-    def validate(self, where: str) -> None:
-        """InputError (about ``where``, the config file or the command line) for bad values."""
+    def validate(self, where: str, between: bool = True) -> None:
+        """InputError (about ``where``, the config file or the command line) for bad values; with
+        ``between``, also for settings that contradict one another (checked once a job file's
+        values and the command line's options are merged)."""
 
         def fail(key: str, reason: str) -> None:
             raise InputError(where, f"{key}: {reason}")
@@ -132,7 +134,8 @@ class JobConfig:
         if not self.assets:
             fail("assets", "no object given")
         check_ranges(self, where)
-        self.composite.validate(where, "composite.")
+        if between:
+            self.composite.validate(where, "composite.")
         unknown = sorted(set(self.formats) - set(FORMATS))
         if unknown:
             fail("formats", f"unknown format(s) {', '.join(unknown)} (use {', '.join(FORMATS)})")
@@ -143,6 +146,9 @@ class JobConfig:
                 fail("method", f"{error.reason}, or 3d")
             if self.distractors:
                 fail("distractors", "the 2D method pastes no distractors (use --method 3d)")
+            changed = changed_keys(self.composite, CompositeParams())
+            if changed:
+                fail(f"composite.{changed[0]}", "a 3D compositor setting; the 2D method takes only paste.*")
         both = sorted(set(self.distractors) & set(self.assets))
         if both:
             fail("distractors", f"{', '.join(both)} is also an annotated object (in assets)")
@@ -176,15 +182,22 @@ def read_config(path: Path) -> dict:
     """The settings of a YAML job file, every key and value checked (InputError naming the file),
     also those a command-line flag will override: a mistake in the file is never hidden."""
     fields = {f.name for f in dataclasses.fields(JobConfig)}
-    values = read_settings(path, fields | set(RENAMED_KEYS), "job settings")
-    for old in values:
-        if old in RENAMED_KEYS and old not in fields:
-            new = RENAMED_KEYS[old]
-            raise InputError(path, f"{old}: is now {new} (the job file is a tree, see docs/cli.md)")
+    placed = {item.name: item.key for item in user_settings(JobConfig) if len(item.path) > 1}
+    values = read_settings(path, fields | set(RENAMED_KEYS) | set(placed), "job settings", shown=fields)
+    for key in values:
+        if key in RENAMED_KEYS and key not in fields:
+            new = RENAMED_KEYS[key]
+            raise InputError(path, f"{key}: is now {new} (the job file is a tree, see docs/cli.md)")
+        if key in placed and key not in fields:
+            raise InputError(
+                path, f"{key}: belongs at {placed[key]} (the job file is a tree, see docs/cli.md)"
+            )
     for key in _LIST_KEYS:
         if isinstance(values.get(key), str):
             values[key] = [item.strip() for item in values[key].split(",") if item.strip()]
-    make_config({"scenes": ["(given on the command line)"], **values}, str(path))
+    # every value now; the rules between settings once the command line's options are in
+    config = from_mapping(JobConfig, {"scenes": ["(given on the command line)"], **values}, str(path))
+    config.validate(str(path), between=False)
     return values
 
 
@@ -514,6 +527,7 @@ def _summary(records: list[_Brief], spec: DatasetSpec, config: JobConfig, skippe
         "scenes_skipped": dict(sorted(skipped.items())),
     }
     if config.distractors:
+        summary["distractors_asked"] = len(records) * config.composite.distractors_per_image
         summary["distractors_placed"] = sum(r.distractors for r in records)
     if config.composite.visibility is not None and config.method == "3d":
         fractions = [f for r in records for f in r.visible_fractions]
@@ -568,8 +582,15 @@ def generate(
     config.validate("config")
     refs = expand_scenes(config.scenes, data)
     assets = catalog.load_objects(list(config.assets), data)
-    if config.distractors:
-        catalog.load_objects(list(config.distractors), data)  # every name known, before anything is written
+    if config.distractors:  # every name known and none annotated, before anything is written
+        annotated = {a.category for a in assets}
+        for distractor in catalog.load_objects(list(config.distractors), data):
+            if distractor.category in annotated:
+                raise InputError(
+                    "distractors",
+                    f"{distractor.name} has the category {distractor.category!r} of an annotated object "
+                    "(a distractor must be what the detector is not asked to find)",
+                )
     check_apart(out, input_folders(refs, (*config.assets, *config.distractors), data))
     job = _Job(config, refs, assets, data, execution)
     if writes_in_place(out, resume, overwrite):
