@@ -172,7 +172,11 @@ class PlaneObstacles:
         return lowest
 
 
-def _obstacles(points_m: np.ndarray, surface: SupportSurface, clearance_m: float) -> PlaneObstacles:
+def plane_obstacles(
+    points_m: np.ndarray, surface: PlaneCoordinates, clearance_m: float
+) -> PlaneObstacles:
+    """The points (N, 3) higher than ``clearance_m`` above ``surface``, as PlaneObstacles: what
+    an object standing on it must keep clear of (single frames and world placement alike)."""
     heights = surface.height_m(points_m)
     above = heights > clearance_m
     if not np.any(above):
@@ -580,7 +584,7 @@ def placement_space(
         first = groups[index][0]
         if first == index:
             evidence.append(_plane_evidence(rays, points, surface, hulls[-1], clearance_m, gaps[-1][0]))
-            obstacles.append(_obstacles(points, surface, clearance_m))
+            obstacles.append(plane_obstacles(points, surface, clearance_m))
         else:  # the plane's first surface has it: only the plane coordinates differ
 
             def to_uv(

@@ -65,7 +65,15 @@ from scene3d.geometry import (
 )
 from scene3d.objects import ObjectAsset
 from scene3d.pipeline import CompositeParams, Compositor, PreparedScene, visible_instance_map
-from scene3d.placement import Cylinder, Placement, choose_rest, cylinders_meet, disc_points, upright_pose
+from scene3d.placement import (
+    Cylinder,
+    Placement,
+    choose_rest,
+    cylinders_meet,
+    disc_points,
+    plane_obstacles,
+    upright_pose,
+)
 from scene3d.render import Lighting, Renderer, render_objects
 from scene3d.scene import Scene
 from scene3d.sensor import DepthSensor, measure_depth_sensor, reading_tolerance_m
@@ -370,6 +378,7 @@ def place_in_world(
     for surface in targets:
         shapely.prepare(surface.outline)
     cameras = sequence.poses[:, :3, 3]
+    obstacles = [plane_obstacles(world.points_m, surface, rules.clearance_m) for surface in targets]
     placed: list[WorldObject] = []
     given_up = 0
     for _ in range(count):
@@ -388,9 +397,7 @@ def place_in_world(
             base = surface.from_plane_uv(uv)
             if np.min(np.linalg.norm(cameras - base, axis=1)) > rules.max_depth_m:
                 continue
-            heights = surface.height_m(world.points_m)
-            near = np.linalg.norm(surface.to_plane_uv(world.points_m) - uv, axis=1) < radius
-            if np.any(near & (heights > rules.clearance_m) & (heights < rest.height_m + rules.margin_m)):
+            if obstacles[index].blocks(uv, radius, rest.height_m + rules.margin_m):
                 continue
             if any(
                 cylinders_meet(
