@@ -25,7 +25,7 @@ from tests_support import (
     [
         (["place", "--scene", "demo_shelf_0001", "--n", "2"], "--n is now --images"),
         (["place", "--scene", "demo_shelf_0001", "--per", "2"], "unrecognized arguments: --per"),
-        (["sequence", "--scene", "x", "--max-pose-disagreement-m", "nan"], "expected a finite number"),
+        (["sequence", "--scene", "x", "--max-pose-disagreement-m", "nan"], "expected a number, got 'nan'"),
         (["sequence", "--scene", "x", "--max-pose-disagreement-m", "0"], "must be between 1e-06 and 100"),
         (["sequence", "--scene", "x", "--max-pose-disagreement", "1"], "is now --max-pose-disagreement-m"),
         (["place", "--scene", "demo_shelf_0001", "--no-sensor-effects"], "is now --no-blur-noise"),

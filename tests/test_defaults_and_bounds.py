@@ -145,7 +145,7 @@ def test_the_experiment_file_gets_the_same_bounds(tmp_path: Path, training: str,
 
 
 def test_a_job_file_asking_for_too_many_images_is_refused(tmp_path: Path) -> None:
-    with pytest.raises(InputError, match="images: must be 1-10000000"):
+    with pytest.raises(InputError, match="images: must be between 1 and 10000000"):
         JobConfig(scenes=("demo_kitchen_0001",), images=10**8).validate("job.yaml")
 
 

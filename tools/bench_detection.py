@@ -179,7 +179,7 @@ def main() -> None:
                 # single-sampled rendering the default for speed)
                 job = JobConfig(scenes=scenes, assets=plan.objects, images=images, per_image=5,
                                 seed=job_seed, method=method, previews=False,
-                                composite=CompositeParams(antialias=True))  # fmt: skip
+                                composite=CompositeParams(antialias=method == "3d"))  # fmt: skip
                 cached(out, f"{folder.parent.name}_{folder.name}", job.to_json(),
                        lambda j=job, f=folder:
                        generate(j, f, Execution(plan.workers), overwrite=True, data=data))  # fmt: skip
