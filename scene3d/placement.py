@@ -172,9 +172,7 @@ class PlaneObstacles:
         return lowest
 
 
-def plane_obstacles(
-    points_m: np.ndarray, surface: PlaneCoordinates, clearance_m: float
-) -> PlaneObstacles:
+def plane_obstacles(points_m: np.ndarray, surface: PlaneCoordinates, clearance_m: float) -> PlaneObstacles:
     """The points (N, 3) higher than ``clearance_m`` above ``surface``, as PlaneObstacles: what
     an object standing on it must keep clear of (single frames and world placement alike)."""
     heights = surface.height_m(points_m)
