@@ -145,8 +145,14 @@ class CompositeParams:
         return BlurNoiseParams() if self.blur_noise else None
 
     def validate(self, where: str, prefix: str = "") -> None:
-        """InputError naming ``where`` and the key (after ``prefix``) for a value out of its range."""
+        """InputError naming ``where`` and the key (after ``prefix``) for a value out of its range
+        or settings that contradict one another."""
         check_ranges(self, where, prefix)
+        self.check_between(where, prefix)
+
+    def check_between(self, where: str, prefix: str = "") -> None:
+        """InputError naming ``where`` and the key (after ``prefix``) for settings that contradict
+        one another (their ranges are check_ranges')."""
         if self.visibility is not None:
             low, high = self.visibility
             if not 0.0 < low <= high:
@@ -246,16 +252,18 @@ def visible_instance_map(reference: OcclusionReference, objects: list[RenderedOb
     )
 
 
-def visible_fractions(reference: OcclusionReference, objects: list[RenderedObject]) -> list[float]:
-    """Each object's visible share of its whole silhouette among ``objects`` against the scene
-    (the part beyond the image border counts as hidden; 0 for an empty silhouette)."""
+def visible_counts(reference: OcclusionReference, objects: list[RenderedObject]) -> list[tuple[int, int]]:
+    """Each object's (visible pixels, pixels of its whole silhouette) among ``objects`` against the
+    scene (the part beyond the image border counts as hidden), from one instance map."""
     instances = visible_instance_map(reference, objects)
-    fractions = []
-    for index, rendered in enumerate(objects):
-        total = rendered.silhouette.px_count_all
-        visible = np.count_nonzero(instances[rendered.layer.box] == index + 1)
-        fractions.append(visible / total if total else 0.0)
-    return fractions
+    return [
+        (int(np.count_nonzero(instances[rendered.layer.box] == index + 1)), rendered.silhouette.px_count_all)
+        for index, rendered in enumerate(objects)
+    ]
+
+
+def _fraction(visible: int, total: int) -> float:
+    return visible / total if total else 0.0
 
 
 def rejection(
@@ -264,20 +272,29 @@ def rejection(
     """Why the last of ``objects`` may not join the others under the visibility and overlap
     rules of ``params``, or None if it may. The first ``exempt`` objects (distractors) are not
     held to the visibility rules (they still count as occluders and for the overlap cap)."""
+    return _breach(objects, None, reference, params, exempt)
+
+
+def _breach(
+    objects: list[RenderedObject],
+    counts: list[tuple[int, int]] | None,
+    reference: OcclusionReference,
+    params: CompositeParams,
+    exempt: int,
+) -> str | None:
+    """``rejection``, with the objects' visible_counts when already known (else counted here)."""
     candidate = objects[-1]
     if params.max_overlap is not None and any(
         overlap_share(candidate.silhouette.mask, o.silhouette.mask) > params.max_overlap for o in objects[:-1]
     ):
         return f"overlapping another object by more than {params.max_overlap:.0%}"
-    instances = visible_instance_map(reference, objects)
-    for index, rendered in enumerate(objects):
-        total = rendered.silhouette.px_count_all
-        visible = np.count_nonzero(instances[rendered.layer.box] == index + 1)
-        if index >= exempt and (total == 0 or visible < params.min_visible * total):
+    counts = visible_counts(reference, objects) if counts is None else counts
+    for visible, total in counts[exempt:]:
+        if total == 0 or visible < params.min_visible * total:
             return f"under {params.min_visible:.0%} visible"
     if params.visibility is not None:
         low, high = params.visibility
-        if any(not low <= f <= high for f in visible_fractions(reference, objects)[exempt:]):
+        if any(not low <= _fraction(*c) <= high for c in counts[exempt:]):
             return f"visible outside {low:.0%}-{high:.0%}"
     return None
 
@@ -472,11 +489,12 @@ class Compositor:
                         prepared.scene.intrinsics, placements, self.renderer, lighting, params.antialias
                     )
                 with stage("compose"):
-                    fits = [
-                        (abs(visible_fractions(prepared.occlusion, [*accepted, c])[-1] - target), i)
-                        for i, c in enumerate(candidates)
-                        if rejection([*accepted, c], prepared.occlusion, params, first) is None
-                    ]
+                    fits = []
+                    for i, candidate in enumerate(candidates):
+                        objects = [*accepted, candidate]
+                        counts = visible_counts(prepared.occlusion, objects)
+                        if _breach(objects, counts, prepared.occlusion, params, first) is None:
+                            fits.append((abs(_fraction(*counts[-1]) - target), i))
                 if fits:
                     best = candidates[min(fits)[1]]
                     break

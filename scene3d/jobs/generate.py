@@ -135,7 +135,7 @@ class JobConfig:
             fail("assets", "no object given")
         check_ranges(self, where)
         if between:
-            self.composite.validate(where, "composite.")
+            self.composite.check_between(where, "composite.")
         unknown = sorted(set(self.formats) - set(FORMATS))
         if unknown:
             fail("formats", f"unknown format(s) {', '.join(unknown)} (use {', '.join(FORMATS)})")

@@ -203,7 +203,7 @@ def run_sequence(
 ) -> dict:
     """Make the sequence dataset of ``config`` in ``out`` (see the module docstring); its summary."""
     check_ranges(config, "config")
-    config.composite.validate("config", "composite.")
+    config.composite.check_between("config", "composite.")
     changed = frames_only_changed(config)
     if changed:
         raise InputError("config", f"{changed[0]}: does not apply to a sequence (objects stand in its world)")
