@@ -32,6 +32,8 @@ class Composite:
             too small to see).
         distractors: how many of the first placements are distractors: unannotated objects
             (instances 1..distractors of the instance map), not in ``annotations``.
+        light: the light it was lit and shadowed by (scene3d.light.SceneLight.source), when the
+            job chose one other than the default overhead light.
     """
 
     scene_id: str
@@ -44,3 +46,4 @@ class Composite:
     shortfall_reason: str | None
     placement_refusals: dict[str, int] = field(default_factory=dict)
     distractors: int = 0
+    light: str | None = None

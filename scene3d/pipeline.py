@@ -36,6 +36,15 @@ from scene3d.compose import (
 from scene3d.composite import Composite
 from scene3d.errors import InputError
 from scene3d.geometry import SceneGeometry, SupportSurface
+from scene3d.light import (
+    LIGHT_MODES,
+    SceneLight,
+    cast_shadow_light,
+    lit_background,
+    lit_objects,
+    parse_light,
+    scene_light,
+)
 from scene3d.masks import overlap_share
 from scene3d.objects import ObjectAsset
 from scene3d.placement import (
@@ -61,7 +70,12 @@ class CompositeParams:
         placement, occlusion: see PlacementParams and OcclusionParams.
         lighting_intensity: the key light's intensity.
         colour_match: strength of the colour matching, scene3d.appearance.colour_gains (0 = off).
-        shadow: darkness of the contact shadows (0 = off; see scene3d.appearance.ShadowParams).
+        shadow: darkness of the contact shadows (0 = off; see scene3d.appearance.ShadowParams),
+            and of the cast shadows of a light given as a direction.
+        light: the light objects are lit and shadowed by (scene3d.light): ``overhead`` (a soft
+            area light above: contact shadows), ``AZ,EL`` (a direction in degrees: cast shadows),
+            ``auto`` (the direction of the frame's own shadows where they show one, else
+            overhead) or ``none`` (no shadows).
         blur_noise: blur and noise matched to the background (scene3d.appearance.match_blur_noise).
         blend: how the objects are blended in, a key of scene3d.compose.BLENDERS.
         sensor_depth: the objects' depth read as the scene's depth sensor would (noise,
@@ -97,6 +111,13 @@ class CompositeParams:
     shadow: float = setting(
         0.45, low=0.0, high=1.0, help="darkness of the contact shadow under each object, 0 (off) to 1"
     )
+    light: str = setting(
+        "overhead", frames_only=True,
+        help="the light objects are lit and shadowed by: overhead (soft, contact shadows), AZ,EL (a "
+        "direction in degrees: azimuth from the view direction towards the right, elevation above the "
+        "horizon; cast shadows), auto (the direction of the frame's own shadows where they show one, "
+        "else overhead) or none (no shadows)",
+    )  # fmt: skip
     blur_noise: bool = setting(True, help="give the objects the background's blur and noise")
     blend: str = setting(
         "feather", choices=tuple(sorted(BLENDERS)),
@@ -152,7 +173,11 @@ class CompositeParams:
 
     def check_between(self, where: str, prefix: str = "") -> None:
         """InputError naming ``where`` and the key (after ``prefix``) for settings that contradict
-        one another (their ranges are check_ranges')."""
+        one another or a light that is no light (their ranges are check_ranges')."""
+        try:
+            parse_light(self.light)
+        except ValueError as error:
+            raise InputError(where, f"{prefix}light: {error}") from None
         if self.visibility is not None:
             low, high = self.visibility
             if not 0.0 < low <= high:
@@ -181,6 +206,7 @@ class PreparedScene:
         occlusion: the scene depth objects are z-tested against.
         blur_noise: the background's blur and noise (None when their matching is off).
         depth_sensor: the errors of the scene's depth sensor (None when sensor depth is off).
+        light: the light its objects are lit and shadowed by (scene3d.light.scene_light).
     """
 
     scene: Scene
@@ -189,6 +215,7 @@ class PreparedScene:
     occlusion: OcclusionReference
     blur_noise: BlurNoiseProfile | None
     depth_sensor: DepthSensor | None
+    light: SceneLight
 
     def plausible(
         self, image_shape: tuple[int, ...], targets: tuple[SupportSurface, ...], params: CompositeParams
@@ -212,10 +239,14 @@ class PreparedScene:
                 self.depth_sensor is None
                 or (isinstance(self.depth_sensor, DepthSensor) and self.depth_sensor.plausible())
             )
+            and isinstance(self.light, SceneLight)
+            and self.light.plausible()
         )
 
 
-PREPARATION_RECORDS = (PreparedScene, *PLACEMENT_RECORDS, OcclusionReference, BlurNoiseProfile, DepthSensor)
+PREPARATION_RECORDS = (
+    PreparedScene, *PLACEMENT_RECORDS, OcclusionReference, BlurNoiseProfile, DepthSensor, SceneLight,
+)  # fmt: skip
 """The dataclasses a PreparedScene is made of, its surfaces left out (they are the geometry's
 targets; for keeping one, see scene3d.store.cache)."""
 
@@ -233,6 +264,7 @@ def prepare_scene(scene: Scene, geometry: SceneGeometry, params: CompositeParams
         occlusion_reference(scene.depth_m, params.occlusion),
         blur_noise_profile(scene.rgb) if params.blur_noise else None,
         scene_depth_sensor(scene, geometry) if params.sensor_depth else None,
+        scene_light(parse_light(params.light), scene, geometry, params.shadow),
     )
 
 
@@ -372,10 +404,8 @@ class Compositor:
         return self._make(prepared, _Draw(order, order), len(order), rng)
 
     def _make(self, prepared: PreparedScene, draw: _Draw, count: int, rng: np.random.Generator) -> Composite:
-        scene, params = prepared.scene, self.params
-        lighting = Lighting(
-            key_direction=tuple(prepared.geometry.gravity.down), key_intensity=params.lighting_intensity
-        )
+        params = self.params
+        lighting = Lighting(key_direction=prepared.light.travel, key_intensity=params.lighting_intensity)
         image = _Image(prepared, lighting, Counter())
         if self.distractors and params.distractors_per_image:
             loose = dataclasses.replace(params, min_visible=0.0, visibility=None)  # clutter may hide
@@ -387,9 +417,7 @@ class Compositor:
         objects, reason = accept(image, draw, count, rng)
         objects = [*image.standing, *objects]
         with stage("compose"):
-            background = contact_shadowed(
-                scene.rgb, prepared.space, [o.placement for o in objects], params.shadow_params
-            )
+            objects, background = self._shadowed(prepared, objects)
             composite = self.compose(prepared, objects, background, rng)
             first = len(image.standing)
             return dataclasses.replace(
@@ -398,7 +426,33 @@ class Compositor:
                 shortfall_reason=reason,
                 placement_refusals=dict(sorted(image.refusals.items())),
                 distractors=first,
+                light=None if params.light == LIGHT_MODES[1] else prepared.light.source,
             )
+
+    def _shadowed(
+        self, prepared: PreparedScene, objects: list[RenderedObject]
+    ) -> tuple[list[RenderedObject], np.ndarray]:
+        """The objects and the background under the scene's light: contact shadows (at half
+        darkness beside a directional light's cast shadows, which darken the scene and the other
+        objects), none for no light."""
+        scene, light = prepared.scene, prepared.light
+        if light.kind == "none":
+            return objects, scene.rgb
+        placements = [o.placement for o in objects]
+        if light.kind == "overhead":
+            return objects, contact_shadowed(scene.rgb, prepared.space, placements, self.params.shadow_params)
+        contact = ShadowParams(strength=0.5 * self.params.shadow)
+        background = contact_shadowed(scene.rgb, prepared.space, placements, contact)
+        instances = visible_instance_map(prepared.occlusion, objects)
+        surface = prepared.occlusion.surface_m
+        scene_depth = np.where(scene.depth_m > 0, scene.depth_m, np.where(np.isfinite(surface), surface, 0.0))
+        depth = composite_depth(
+            scene_depth, instances, [o.depth_m for o in objects], [o.layer.origin_xy for o in objects]
+        )
+        factors = cast_shadow_light(
+            scene.intrinsics, (scene_depth, depth), instances, objects, light, self.renderer
+        )
+        return lit_objects(objects, factors, instances), lit_background(background, factors)
 
     def _accepted(
         self, image: _Image, draw: _Draw, count: int, rng: np.random.Generator

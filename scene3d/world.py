@@ -63,6 +63,7 @@ from scene3d.geometry import (
     scene_cloud,
     support_surfaces,
 )
+from scene3d.light import SceneLight
 from scene3d.objects import ObjectAsset
 from scene3d.pipeline import CompositeParams, Compositor, PreparedScene, visible_instance_map
 from scene3d.placement import (
@@ -576,7 +577,8 @@ def frame_composite(
         params.antialias,
     )
     occlusion = occlusion_reference(scene.depth_m, params.occlusion)
-    frame = PreparedScene(scene, None, None, occlusion, look.blur_noise, look.depth_sensor)
+    overhead = SceneLight("overhead", tuple(float(x) for x in lighting.key_direction), 0.0, "the world's up")
+    frame = PreparedScene(scene, None, None, occlusion, look.blur_noise, look.depth_sensor, overhead)
     light = world_shadow_light(scene, camera_from_world, objects, world.targets, params.shadow_params)
     composite = compositor.compose(frame, rendered, shadowed(scene.rgb, light), rng, list(look.gains))
     composite = replace(composite, scene_id=sequence.sequence_id)

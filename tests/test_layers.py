@@ -28,6 +28,7 @@ STAGES = (
     "scene3d.render",
     "scene3d.compose",
     "scene3d.appearance",
+    "scene3d.light",
     "scene3d.annotate",
     "scene3d.pipeline",
     "scene3d.objects",

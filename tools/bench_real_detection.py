@@ -86,6 +86,8 @@ METHODS = {
     "3D, no sensor blur/noise": {"composite": {"blur_noise": False}},
     "3D, visibility 0.3-1.0": {"composite": {"visibility": [0.3, 1.0]}},
     "3D, distractors": {"distractors": DISTRACTORS, "composite": {"distractors_per_image": 3}},
+    "3D, light auto": {"composite": {"light": "auto"}},
+    "3D, light 0,60": {"composite": {"light": "0,60"}},
 }
 HEADLINE_METHODS = ("3D", "SP-BL-SF")
 

@@ -75,7 +75,10 @@ def analysed_scene(scene: Scene, params: PlaneParams = PlaneParams()) -> SceneGe
 def prepared_scene(scene: Scene, geometry: SceneGeometry, params: CompositeParams) -> PreparedScene:
     """prepare_scene(scene, geometry, params), from the cache when it holds it (the key holds
     the geometry's targets, which the preparation is built over)."""
-    inputs = (params.placement.clearance_m, params.occlusion, params.blur_noise, params.sensor_depth)
+    inputs = (
+        params.placement.clearance_m, params.occlusion, params.blur_noise, params.sensor_depth, params.light,
+        params.shadow,
+    )  # fmt: skip
     key = cache_key(
         "preparation", code_digest(), scene_digest(scene), record_digest(geometry.targets), repr(inputs)
     )

@@ -473,6 +473,7 @@ class _Brief:
     category_ids: tuple[int, ...]
     visible_fractions: tuple[float, ...]
     distractors: int
+    light: str | None
 
     @classmethod
     def of(cls, record: dict) -> _Brief:
@@ -486,6 +487,7 @@ class _Brief:
             tuple(a["category_id"] for a in record["coco_annotations"]),
             tuple(a["visib_fract"] for a in record["coco_annotations"]),
             record.get("distractors_placed", 0),
+            record.get("light"),
         )
 
 
@@ -529,6 +531,9 @@ def _summary(records: list[_Brief], spec: DatasetSpec, config: JobConfig, skippe
     if config.distractors:
         summary["distractors_asked"] = len(records) * config.composite.distractors_per_image
         summary["distractors_placed"] = sum(r.distractors for r in records)
+    lights = Counter(r.light for r in records if r.light is not None)
+    if lights:
+        summary["light"] = {"asked": config.composite.light, "images_by_light": dict(sorted(lights.items()))}
     if config.composite.visibility is not None and config.method == "3d":
         fractions = [f for r in records for f in r.visible_fractions]
         summary["visibility"] = visibility_summary(fractions, config.composite.visibility)
