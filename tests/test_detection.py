@@ -31,7 +31,7 @@ from scene3d.detection.evaluate import (
     split_images,
 )
 from scene3d.detection.params import AugmentParams, TrainParams
-from scene3d.detection.train import load_model, run_training
+from scene3d.detection.train import fingerprint, load_model, run_training
 from scene3d.jobs.generate import JobConfig, generate
 from scene3d.masks import tight_box
 
@@ -410,3 +410,19 @@ def test_torchvision_detectors_train_and_evaluate(
     start = TrainParams(iterations=1, batch=2, seed=1, model=model, init_weights=str(tmp_path / "weights.pt"))
     torch.save(torch.load(tmp_path / "run" / "model.pt", weights_only=True)["state"], tmp_path / "weights.pt")
     assert len(run_training([train], tmp_path / "again", start)["losses"]) == 1
+
+
+def test_a_training_set_whose_pixels_change_under_the_same_boxes_is_trained_again(tmp_path: Path) -> None:
+    """The fingerprint a trained model is reused by holds the images' bytes, not only the boxes."""
+    (tmp_path / "images").mkdir()
+    image = np.full((8, 8, 3), 100, np.uint8)
+    cv2.imwrite(str(tmp_path / "images" / "000000.png"), image)
+    coco = {"images": [{"id": 0, "file_name": "images/000000.png", "width": 8, "height": 8}],
+            "annotations": [], "categories": [{"id": 1, "name": "can"}]}  # fmt: skip
+    (tmp_path / "coco.json").write_text(json.dumps(coco))
+    params = TrainParams(iterations=1)
+    before = fingerprint(params, ["set"], [tmp_path])
+    assert fingerprint(params, ["set"], [tmp_path]) == before
+    image[2, 3] = 101  # one pixel brighter: a shadow changed, the boxes did not
+    cv2.imwrite(str(tmp_path / "images" / "000000.png"), image)
+    assert fingerprint(params, ["set"], [tmp_path]) != before

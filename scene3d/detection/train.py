@@ -150,14 +150,22 @@ def load_model(path: Path) -> TrainedModel:
 
 def fingerprint(params: TrainParams, sources: list[str], folders: list[Path]) -> str:
     """A hash of what decides a trained model: the parameters, how its training set was made
-    (``sources``) and the annotation files of the ``folders`` it came from."""
+    (``sources``), and the annotations and the bytes of every image of the ``folders`` it came
+    from (so a set whose pixels changed under the same boxes trains again)."""
     digest = hashlib.sha256(json_bytes({"params": asdict(params), "sources": sources}))
     for folder in folders:
         annotations = Path(folder) / "coco.json"
         if annotations.is_file():
-            digest.update(hashlib.sha256(annotations.read_bytes()).digest())
+            text = annotations.read_bytes()
+            digest.update(hashlib.sha256(text).digest())
+            dataset = json.loads(text)
         else:  # a folder read another way (a BOP split): what pycocotools made of it
-            digest.update(hashlib.sha256(json_bytes(load_coco(folder).dataset)).digest())
+            dataset = load_coco(folder).dataset
+            digest.update(hashlib.sha256(json_bytes(dataset)).digest())
+        for image in dataset.get("images", []):
+            path = Path(folder) / str(image.get("file_name", ""))
+            if path.is_file():
+                digest.update(hashlib.sha256(path.read_bytes()).digest())
     return digest.hexdigest()
 
 
