@@ -14,7 +14,7 @@ from scene3d.io.catalog import load_objects, load_scene
 from scene3d.io.images import read_image
 from scene3d.pipeline import CompositeParams, Compositor
 
-from tests_support import run_cli
+from tests_support import assert_refused_in_one_line, run_cli
 
 pytestmark = pytest.mark.slow  # composites (see docs/testing.md)
 
@@ -104,3 +104,67 @@ def test_more_distractors_than_fit_are_counted_and_said(capsys, tmp_path: Path) 
     summary = json.loads((tmp_path / "o" / "summary.json").read_text())
     assert code == 0 and summary["distractors_asked"] == 300 > summary["distractors_placed"] > 10
     assert f"{summary['distractors_placed']} of 300 distractors placed" in err
+
+
+def _clutter_folder(root: Path) -> Path:
+    """A folder of objects: a mesh file (a 12 cm block) and a subfolder with one mesh (a tin)."""
+    import trimesh
+
+    folder = root / "clutter"
+    (folder / "tin").mkdir(parents=True)
+    trimesh.creation.box(extents=(0.12, 0.08, 0.1)).export(folder / "block.ply")
+    trimesh.creation.cylinder(radius=0.04, height=0.11).export(folder / "tin" / "tin.glb")
+    (folder / "notes.txt").write_text("not a mesh: left alone")
+    return folder
+
+
+def test_a_folder_of_meshes_gives_the_distractors(capsys, tmp_path: Path) -> None:
+    folder = _clutter_folder(tmp_path)
+    out = tmp_path / "out"
+    args = [
+        "place",
+        "--scene",
+        "demo_kitchen_0001",
+        "--assets",
+        "soda_can",
+        "--images",
+        "2",
+        "--per-image",
+        "2",
+    ]
+    args += ["--distractors", str(folder), "--distractors-per-image", "3", "--no-compare", "--out", str(out)]
+    code, _, err = run_cli(capsys, *args)
+    assert code == 0, err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["distractors_placed"] >= 4 and set(summary["instances_per_category"]) == {"can"}
+    job = json.loads((out / "job.json").read_text())
+    assert job["config"]["distractors"] == [str(folder)]
+
+
+@pytest.mark.parametrize(
+    ("make", "problem"),
+    [
+        (lambda root: root, "holds no object"),
+        (lambda root: root / "missing", "is not a folder of objects"),
+        (lambda root: _two_meshes(root), "holds 2 mesh files"),
+    ],
+)
+def test_a_folder_that_holds_no_objects_is_refused(capsys, tmp_path: Path, make, problem) -> None:
+    def case(tmp: Path):
+        folder = make(tmp / "empty")
+        args = ["place", "--scene", "demo_kitchen_0001", "--distractors", f"{folder}/", "--no-compare"]
+        return [*args, "--out", str(tmp / "out")], str(tmp / "empty"), problem
+
+    (tmp_path / "empty").mkdir()
+    make(tmp_path / "empty")
+    assert_refused_in_one_line(capsys, tmp_path, case)
+
+
+def _two_meshes(root: Path) -> Path:
+    import trimesh
+
+    (root / "pair").mkdir(exist_ok=True)
+    for name in ("a.ply", "b.ply"):
+        if not (root / "pair" / name).exists():
+            trimesh.creation.box(extents=(0.1, 0.1, 0.1)).export(root / "pair" / name)
+    return root

@@ -36,7 +36,7 @@ from scene3d.io.files import (
 from scene3d.io.folder import load_scene_folder, write_scene_folder
 from scene3d.io.images import MAX_IMAGE_BYTES
 from scene3d.io.names import is_name, to_name
-from scene3d.io.objects import OBJECT_FILE_FIELD, load_object, save_object
+from scene3d.io.objects import OBJECT_FILE_FIELD, import_mesh, load_object, save_object
 from scene3d.library import BUILTIN_OBJECTS, TEXTURE_VARIANTS
 from scene3d.objects import ObjectAsset
 from scene3d.scene import Scene
@@ -160,9 +160,62 @@ def scene_fingerprint(folder: Path) -> str:
     return digest.hexdigest()
 
 
+MESH_SUFFIXES = (".obj", ".glb", ".gltf", ".ply")
+"""The mesh files a folder of objects may hold (see folder_objects)."""
+
+
+def is_folder_ref(entry: str) -> bool:
+    """Whether an object list's entry names a folder of objects (a path: it holds a slash)
+    rather than one object of the catalog (a name never does)."""
+    return "/" in entry or os.sep in entry
+
+
+def folder_objects(folder: Path) -> list[tuple[str, Path, bool]]:
+    """The objects of a folder, as (name, path, is an object folder), by name: every subfolder
+    holding an ``object.json`` (as ``scene3d objects import`` writes them), every mesh file in
+    the folder and every other subfolder holding exactly one mesh file at its top (named after the
+    subfolder); meshes are read in metres. InputError naming the folder or subfolder otherwise."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise InputError(folder, "is not a folder of objects (a path names a folder; an object is a name)")
+    found: list[tuple[str, Path, bool]] = []
+    for entry in sorted(folder.iterdir()):
+        if entry.is_dir() and (entry / "object.json").is_file():
+            found.append((entry.name, entry, True))
+        elif entry.is_dir():
+            meshes = sorted(p for p in entry.iterdir() if p.is_file() and p.suffix.lower() in MESH_SUFFIXES)
+            if len(meshes) != 1:
+                raise InputError(
+                    entry, f"holds {len(meshes)} mesh files at its top: a subfolder of a folder of objects "
+                    "holds one (or is an object folder with object.json)",
+                )  # fmt: skip
+            found.append((entry.name, meshes[0], False))
+        elif entry.suffix.lower() in MESH_SUFFIXES:
+            found.append((entry.stem, entry, False))
+    if not found:
+        raise InputError(folder, f"holds no object (object folders, or meshes {', '.join(MESH_SUFFIXES)})")
+    for name, path, _ in found:
+        if not is_name(name):
+            raise InputError(
+                path, f"{excerpt(name)} is not usable as an object name ({to_name(name)!r} would be)"
+            )
+    return found
+
+
+def _folder_fingerprint(folder: Path) -> str:
+    """A SHA-256 (hex) over every file under a folder of objects (names and bytes)."""
+    digest = hashlib.sha256()
+    for path in sorted(p for p in Path(folder).rglob("*") if p.is_file()):
+        digest.update(f"{path.relative_to(folder).as_posix()} {file_sha256(path)}\n".encode())
+    return digest.hexdigest()
+
+
 def object_fingerprint(name: str, data: Path | None = None) -> str:
     """``built-in`` for a built-in object (made by this version's code), else a SHA-256 (hex)
-    over the imported object's object.json and its model or sprite."""
+    over the imported object's object.json and its model or sprite; for a folder of objects, over
+    every file in it."""
+    if is_folder_ref(name):
+        return _folder_fingerprint(Path(name))
     if name in TEXTURE_VARIANTS or name in _builtin_object_names():
         return "built-in"
     folder = _imported_objects(data)[name]
@@ -175,7 +228,10 @@ def object_fingerprint(name: str, data: Path | None = None) -> str:
 
 
 def object_folder(name: str, data: Path | None = None) -> Path | None:
-    """The catalog folder of an imported object (None for a built-in or unknown one)."""
+    """The catalog folder of an imported object, or the folder a folder of objects is (None for a
+    built-in or unknown object)."""
+    if is_folder_ref(name):
+        return Path(name)
     if name in TEXTURE_VARIANTS or name in _builtin_object_names():
         return None
     return _imported_objects(data).get(name)
@@ -208,12 +264,18 @@ def builtin_object(base: str, variant: int) -> ObjectAsset:
 
 
 def load_objects(names: list[str], data: Path | None = None) -> list[ObjectAsset]:
-    """Assets by name; a built-in base name (``soda_can``) stands for all its texture variants."""
+    """Assets by name; a built-in base name (``soda_can``) stands for all its texture variants, a
+    path for every object of that folder (folder_objects)."""
     builtin = _builtin_object_names()
     imported = _imported_objects(data)
     assets: list[ObjectAsset] = []
     for name in names:
-        if name in TEXTURE_VARIANTS:
+        if is_folder_ref(name):
+            assets.extend(
+                load_object(path) if is_object else import_mesh(path, "m", object_name, object_name)
+                for object_name, path, is_object in folder_objects(Path(name))
+            )
+        elif name in TEXTURE_VARIANTS:
             assets.extend(builtin_object(name, v) for v in range(TEXTURE_VARIANTS[name]))
         elif name in builtin:
             assets.append(builtin_object(*builtin[name]))

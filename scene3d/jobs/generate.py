@@ -90,7 +90,8 @@ class JobConfig:
         previews: write preview pictures with boxes.
         method: "3d" (the compositor) or a 2D baseline variant such as "SP-BL-SS" (see
             scene3d.baseline.paste; then ``paste`` applies, ``composite`` does not).
-        distractors: object names (as ``assets``) placed unannotated in every image, as many as
+        distractors: object names (as ``assets``) or folders of objects (paths, see
+            scene3d.io.catalog.folder_objects) placed unannotated in every image, as many as
             ``composite.distractors_per_image`` (3D compositor only; see scene3d.pipeline.Compositor).
         composite: the 3D compositor's settings (scene3d.pipeline.CompositeParams).
         paste: the 2D baseline's settings (scene3d.baseline.paste.PasteParams).
@@ -111,8 +112,9 @@ class JobConfig:
     )
     distractors: tuple[str, ...] = setting(
         (), frames_only=True,
-        help="comma-separated object names placed in every image as unannotated clutter and occluders "
-        "(their count: --distractors-per-image)",
+        help="comma-separated object names, or folders of objects (a path: object folders or meshes "
+        "in metres), placed in every image as unannotated clutter and occluders (their count: "
+        "--distractors-per-image)",
     )  # fmt: skip
     composite: CompositeParams = nested(CompositeParams)
     paste: PasteParams = nested(PasteParams, option_prefix="paste")
