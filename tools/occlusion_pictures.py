@@ -2,8 +2,9 @@
 
     .venv/bin/python tools/occlusion_pictures.py [--realdata ../shared/realdata] [--out assets/readme]
 
-Imports the real table frames it needs (tools/real_backgrounds.py) and six YCB groceries as
-distractors into a temporary data folder, then writes:
+Imports the real table frames it needs (tools/real_backgrounds.py) into a temporary data folder
+and takes the six YCB groceries of ``--realdata``'s meshes/ycb_household as a folder of
+distractors, then writes:
 
 - ``visibility_real.jpg``: ``place --visibility 0.3-0.7`` on the demo kitchen and on two real
   tables (the previews: green boxes are the visible parts, the thin ones the whole objects);
@@ -32,12 +33,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from real_backgrounds import import_real_backgrounds
 
 REALDATA = Path(__file__).resolve().parents[2] / "shared" / "realdata"
-GROCERIES = {
-    "ycb_cracker_box": "ycb_household/003_cracker_box/model.gltf",
-    "ycb_sugar_box": "ycb_household/004_sugar_box/model.gltf",
-    "ycb_mustard_bottle": "ycb_household/006_mustard_bottle/model.gltf",
-    "ycb_tomato_soup_can": "ycb_household/005_tomato_soup_can/model.gltf",
-}
 ASSETS = "soda_can,mug,bowl,bottle,cereal_box"
 VISIBILITY_SCENES = ("demo_kitchen_0001", "real_nvidia_ucn_000007", "real_nvidia_ucn_000005")
 DISTRACTOR_SCENES = ("real_nvidia_ucn_000007", "real_nvidia_ucn_000004")
@@ -77,9 +72,6 @@ def main() -> None:
         temp = Path(temp_name)
         data = ["--data-dir", str(temp / "data")]
         import_real_backgrounds(args.realdata, temp / "data", temp / "work", SOURCES)
-        for name, relative in GROCERIES.items():
-            mesh = str(args.realdata / "meshes" / relative)
-            run(*data, "objects", "import", "mesh", mesh, "--unit", "m", "--name", name, "--category", name)
 
         pictures, rows = [], []
         for index, scene in enumerate(VISIBILITY_SCENES):
@@ -95,11 +87,11 @@ def main() -> None:
         cv2.imwrite(str(args.out / "visibility_real.jpg"), grid(pictures, 3), [cv2.IMWRITE_JPEG_QUALITY, 85])
         print("| scene | objects 30-70% visible | histogram by tenths |\n|---|---|---|\n" + "\n".join(rows))
 
-        pictures = []
+        pictures, groceries = [], args.realdata / "meshes" / "ycb_household"
         for index, scene in enumerate(DISTRACTOR_SCENES):
             out = temp / f"distractors_{index}"
             run(*data, "place", "--scene", scene, "--assets", ASSETS, "--per-image", "4", "--images", "1",
-                "--distractors", ",".join(GROCERIES), "--distractors-per-image", "4", "--seed", "3",
+                "--distractors", str(groceries), "--distractors-per-image", "4", "--seed", "3",
                 "--no-compare", "--out", str(out))  # fmt: skip
             preview = cv2.imread(str(out / "previews" / "000000.jpg"))
             mask = cv2.imread(str(out / "distractors" / "000000.png"), cv2.IMREAD_GRAYSCALE) > 0
