@@ -7,11 +7,15 @@ views (scene3d.synth.tabletop) make Composites; the writers (scene3d.writers) tu
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from scene3d.annotate import Annotation
 from scene3d.camera import Intrinsics
+
+if TYPE_CHECKING:
+    from scene3d.light import SceneLight
 
 
 @dataclass(frozen=True, eq=False)
@@ -32,8 +36,8 @@ class Composite:
             too small to see).
         distractors: how many of the first placements are distractors: unannotated objects
             (instances 1..distractors of the instance map), not in ``annotations``.
-        light: the light it was lit and shadowed by (scene3d.light.SceneLight.source), when the
-            job chose one other than the default overhead light.
+        light: the light it was lit and shadowed by (a scene3d.light.SceneLight), when the job
+            chose one other than the default overhead light.
     """
 
     scene_id: str
@@ -46,4 +50,4 @@ class Composite:
     shortfall_reason: str | None
     placement_refusals: dict[str, int] = field(default_factory=dict)
     distractors: int = 0
-    light: str | None = None
+    light: SceneLight | None = None

@@ -31,6 +31,7 @@ import numpy as np
 from scene3d.camera import Intrinsics
 from scene3d.checks import is_number
 from scene3d.compose import Layer
+from scene3d.errors import excerpt
 from scene3d.geometry import SceneGeometry, SupportSurface
 from scene3d.render import Lighting, RenderedObject, Renderer
 from scene3d.scene import Scene
@@ -52,25 +53,42 @@ class LightRequest:
 
 
 def parse_light(text: str) -> LightRequest:
-    """The LightRequest a ``--light`` value spells; ValueError naming what is wrong."""
+    """The LightRequest a ``--light`` value spells (AZ in -360 to 360, taken modulo 360; EL in
+    MIN_ELEVATION_DEG-90); ValueError naming what is wrong."""
     value = text.strip().lower() if isinstance(text, str) else text
     if value in LIGHT_MODES:
         return LightRequest(value)
-    parts = value.split(",") if isinstance(value, str) else []
+    parts = value.split(",") if isinstance(value, str) and value.isascii() else []
     try:
         azimuth, elevation = (float(p) for p in parts)
     except ValueError:
         raise ValueError(
-            f"unknown light {text!r} (use {', '.join(LIGHT_MODES)} or AZ,EL in degrees, e.g. 30,60)"
+            f"unknown light {excerpt(text)} (use {', '.join(LIGHT_MODES)} or AZ,EL in degrees, e.g. 30,60)"
         ) from None
     if not (math.isfinite(azimuth) and math.isfinite(elevation)):
-        raise ValueError(f"light {text!r}: the angles must be finite numbers")
+        raise ValueError(f"light {excerpt(text)}: the angles must be finite numbers")
+    if not -360.0 <= azimuth <= 360.0:
+        raise ValueError(f"light {excerpt(text)}: azimuth {azimuth:.12g} is outside -360 to 360 degrees")
     if not MIN_ELEVATION_DEG <= elevation <= 90.0:
         raise ValueError(
-            f"light {text!r}: elevation {elevation:g} is outside {MIN_ELEVATION_DEG:g}-90 degrees "
+            f"light {excerpt(text)}: elevation {elevation:.12g} is outside {MIN_ELEVATION_DEG:g}-90 degrees "
             "above the horizon"
         )
-    return LightRequest("direction", azimuth % 360.0, elevation)
+    azimuth = azimuth % 360.0
+    return LightRequest("direction", 0.0 if azimuth >= 360.0 or azimuth == 0.0 else azimuth, elevation)
+
+
+def canonical_light(text: str) -> str:
+    """The one spelling of a ``--light`` value (``" Overhead"`` -> ``overhead``, ``-30,60.0`` ->
+    ``330,60``), so two spellings of one light are one setting; a value that is no light is
+    returned as it is (CompositeParams.check_between refuses it)."""
+    try:
+        request = parse_light(text)
+    except ValueError:
+        return text
+    if request.mode != "direction":
+        return request.mode
+    return f"{request.azimuth_deg:.12g},{request.elevation_deg:.12g}"
 
 
 @dataclass(frozen=True)
@@ -83,12 +101,24 @@ class SceneLight:
         darkness: share of the light a cast shadow takes away, 0-1 (directional only).
         source: how it was chosen, for the records (e.g. "asked: 30,60", "estimated from the
             frame's shadows: ...", "overhead: no shadows of standing objects found").
+        azimuth_deg, elevation_deg: the direction towards the light (see the module's
+            docstring; 0 and 90 for overhead and none).
     """
 
     kind: str
     travel: tuple[float, float, float]
     darkness: float
     source: str
+    azimuth_deg: float = 0.0
+    elevation_deg: float = 90.0
+
+    def record(self) -> dict:
+        """What a composite's record says of it (angles rounded to 0.1 degree)."""
+        return {
+            "kind": self.kind, "azimuth_deg": round(self.azimuth_deg, 1),
+            "elevation_deg": round(self.elevation_deg, 1), "darkness": round(self.darkness, 3),
+            "source": self.source,
+        }  # fmt: skip
 
     def plausible(self) -> bool:
         """Whether it is made as scene_light makes one, for one read back from the cache."""
@@ -100,6 +130,8 @@ class SceneLight:
             and is_number(self.darkness)
             and 0.0 <= self.darkness <= 1.0
             and isinstance(self.source, str)
+            and is_number(self.azimuth_deg)
+            and is_number(self.elevation_deg)
         )
 
     @property
@@ -147,12 +179,17 @@ def scene_light(request: LightRequest, scene: Scene, geometry: SceneGeometry, da
         return SceneLight(request.mode, overhead, 0.0, f"asked: {request.mode}")
     if request.mode == "direction":
         travel = travel_from_angles(down, request.azimuth_deg, request.elevation_deg)
-        source = f"asked: {request.azimuth_deg:g},{request.elevation_deg:g}"
-        return SceneLight("directional", _tuple(travel), float(darkness), source)
+        source = f"asked: {request.azimuth_deg:.12g},{request.elevation_deg:.12g}"
+        return SceneLight(
+            "directional", _tuple(travel), float(darkness), source, request.azimuth_deg, request.elevation_deg
+        )
     estimate = estimate_light(scene, geometry)
     if estimate.travel is None:
         return SceneLight("overhead", overhead, 0.0, f"overhead: {estimate.reason}")
-    return SceneLight("directional", _tuple(estimate.travel), estimate.darkness, estimate.reason)
+    return SceneLight(
+        "directional", _tuple(estimate.travel), estimate.darkness, estimate.reason,
+        estimate.azimuth_deg, estimate.elevation_deg,
+    )  # fmt: skip
 
 
 def _tuple(vector: np.ndarray) -> tuple[float, float, float]:

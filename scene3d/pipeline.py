@@ -37,8 +37,8 @@ from scene3d.composite import Composite
 from scene3d.errors import InputError
 from scene3d.geometry import SceneGeometry, SupportSurface
 from scene3d.light import (
-    LIGHT_MODES,
     SceneLight,
+    canonical_light,
     cast_shadow_light,
     lit_background,
     lit_objects,
@@ -109,8 +109,10 @@ class CompositeParams:
         0.3, low=0.0, high=1.0, help="tint objects towards the scene's light around them, 0 (off) to 1"
     )
     shadow: float = setting(
-        0.45, low=0.0, high=1.0, help="darkness of the contact shadow under each object, 0 (off) to 1"
-    )
+        0.45, low=0.0, high=1.0,
+        help="darkness of the contact shadow under each object and of the cast shadows of a light given as "
+        "AZ,EL, 0 (off) to 1",
+    )  # fmt: skip
     light: str = setting(
         "overhead", frames_only=True,
         help="the light objects are lit and shadowed by: overhead (soft, contact shadows), AZ,EL (a "
@@ -154,6 +156,9 @@ class CompositeParams:
         3, low=0, high=1000, frames_only=True,
         help="distractors placed in each image when a job names some (--distractors)",
     )  # fmt: skip
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "light", canonical_light(self.light))
 
     @property
     def shadow_params(self) -> ShadowParams:
@@ -426,7 +431,7 @@ class Compositor:
                 shortfall_reason=reason,
                 placement_refusals=dict(sorted(image.refusals.items())),
                 distractors=first,
-                light=None if params.light == LIGHT_MODES[1] else prepared.light.source,
+                light=None if params.light == "overhead" else prepared.light,
             )
 
     def _shadowed(

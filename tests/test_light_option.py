@@ -33,12 +33,13 @@ def test_no_light_is_no_shadow_and_a_direction_darkens_the_scene_beside_the_obje
     directed = _composites(renderer, CompositeParams(light="150,40"))
     for a, b, c, d in zip(none, no_shadow, overhead, directed, strict=True):
         assert np.array_equal(a.rgb, b.rgb)  # no light: the images of no shadows, to the byte
-        assert a.light == "asked: none" and c.light is None  # the default overhead light is not recorded
+        assert a.light.source == "asked: none"
+        assert c.light is None  # the default overhead light is not recorded
         assert [p.pose.tobytes() for p in c.placements] == [p.pose.tobytes() for p in d.placements]
         background = d.instances == 0
         darker = background & (d.rgb.astype(int).sum(axis=2) < c.rgb.astype(int).sum(axis=2) - 30)
         assert darker.sum() > 200, "the directional light casts shadows on the scene"
-        assert d.light == "asked: 150,40"
+        assert d.light.source == "asked: 150,40" and d.light.kind == "directional"
 
 
 def test_the_records_and_summary_say_which_light_was_used(capsys, tmp_path: Path) -> None:
@@ -48,9 +49,14 @@ def test_the_records_and_summary_say_which_light_was_used(capsys, tmp_path: Path
     assert code == 0, err
     records = [json.loads(p.read_text()) for p in sorted((out / "records").iterdir())]
     light = records[0]["light"]
-    assert light.startswith(("estimated from the frame's shadows", "overhead: "))
+    assert light["kind"] in ("directional", "overhead")
+    assert light["source"].startswith(("estimated from the frame's shadows", "overhead: "))
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["light"] == {"asked": "auto", "images_by_light": {light: 2}}
+    assert summary["light"] == {
+        "asked": "auto",
+        "images_by_kind": {light["kind"]: 2},
+        "per_scene": {"demo_kitchen_0001": light["source"]},
+    }
     assert json.loads((out / "job.json").read_text())["config"]["composite"]["light"] == "auto"
 
 
@@ -59,6 +65,9 @@ def test_the_records_and_summary_say_which_light_was_used(capsys, tmp_path: Path
     [
         ("sideways", "unknown light 'sideways'"),
         ("30,5", "elevation 5 is outside 10-90"),
+        ("30,90.0000001", "elevation 90.0000001 is outside"),
+        ("400,45", "azimuth 400 is outside -360 to 360"),
+        ("3" * 5000 + ",45", "333...333"),  # an excerpt of the value, not 5000 digits
         ("30,nan", "must be finite"),
         ("30", "unknown light '30'"),
     ],
@@ -84,3 +93,12 @@ def test_a_sequence_has_no_light_option(capsys) -> None:
     """Videos keep the overhead light of their world (cast shadows in a video are not done)."""
     code, printed, _ = run_cli(capsys, "sequence", "--help")
     assert code == 0 and "--shadow" in printed and "--light" not in printed
+
+
+def test_spellings_of_one_light_are_one_setting_and_negative_azimuths_can_be_typed(capsys) -> None:
+    assert CompositeParams(light=" Overhead ").light == "overhead"
+    assert CompositeParams(light="-30,60.0").light == "330,60"
+    assert CompositeParams(light="-1e-20,45").light == "0,45"
+    assert CompositeParams(light="-30,60") == CompositeParams(light="330,60")
+    code, printed, err = run_cli(capsys, "place", "--light", "-30,45", "--help")
+    assert code == 0 and "--light" in printed, err

@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import os
+import re
 import signal
 import sys
 import threading
@@ -77,7 +78,7 @@ def _stop_signals_raise() -> Iterator[None]:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``scene3d`` command; returns the exit status."""
     try:
-        args = _parser().parse_args(argv)
+        args = _parser().parse_args(_negative_values_joined(sys.argv[1:] if argv is None else argv))
     except SystemExit as done:  # --help, --version, or a mistake already reported in one line
         return int(done.code or 0)
     try:
@@ -86,6 +87,26 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # the reader of stdout went away (`| head`): stop quietly, as cat does
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 128 + signal.SIGPIPE
+
+
+NEGATIVE_VALUE = re.compile(r"-[0-9][0-9.,eE+-]*")
+
+
+def _negative_values_joined(argv: list[str]) -> list[str]:
+    """``--light -30,45`` as ``--light=-30,45``: argparse takes a value that starts with a dash
+    and is no plain number for an option, so an option's negative numbers are joined to it."""
+    joined: list[str] = []
+    for token in argv:
+        if (
+            joined
+            and joined[-1].startswith("--")
+            and "=" not in joined[-1]
+            and NEGATIVE_VALUE.fullmatch(token)
+        ):
+            joined[-1] += "=" + token
+        else:
+            joined.append(token)
+    return joined
 
 
 def _check_output_place(out: Path, data: Path | None) -> None:

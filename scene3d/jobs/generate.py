@@ -475,7 +475,7 @@ class _Brief:
     category_ids: tuple[int, ...]
     visible_fractions: tuple[float, ...]
     distractors: int
-    light: str | None
+    light: dict | None
 
     @classmethod
     def of(cls, record: dict) -> _Brief:
@@ -533,9 +533,13 @@ def _summary(records: list[_Brief], spec: DatasetSpec, config: JobConfig, skippe
     if config.distractors:
         summary["distractors_asked"] = len(records) * config.composite.distractors_per_image
         summary["distractors_placed"] = sum(r.distractors for r in records)
-    lights = Counter(r.light for r in records if r.light is not None)
-    if lights:
-        summary["light"] = {"asked": config.composite.light, "images_by_light": dict(sorted(lights.items()))}
+    lit = [r for r in records if r.light is not None]
+    if lit:
+        summary["light"] = {
+            "asked": config.composite.light,
+            "images_by_kind": dict(sorted(Counter(r.light["kind"] for r in lit).items())),
+            "per_scene": {r.scene_id: r.light["source"] for r in sorted(lit, key=lambda r: r.scene_id)},
+        }
     if config.composite.visibility is not None and config.method == "3d":
         fractions = [f for r in records for f in r.visible_fractions]
         summary["visibility"] = visibility_summary(fractions, config.composite.visibility)

@@ -152,7 +152,7 @@ def encode_image(index: int, composite: Composite, seed: list[int], spec: Datase
         "shortfall_reason": composite.shortfall_reason,
         "placement_refusals": composite.placement_refusals,
         **({"distractors_placed": composite.distractors} if composite.distractors else {}),
-        **({"light": composite.light} if composite.light is not None else {}),
+        **({"light": composite.light.record()} if composite.light is not None else {}),
         "coco_image": coco_image(index, w, h, composite.scene_id, seed),
         "coco_annotations": [
             coco_annotation(a, 0, index, spec.categories.index(a.category) + 1, MIN_VISIB_FRACT)
