@@ -105,7 +105,7 @@ def main() -> None:
             out = temp / f"light_{index}"
             run(*data, "place", "--scene", scene, "--assets", ASSETS, "--per-image", "5", "--images", "1",
                 "--light", "auto", "--seed", "6", "--no-compare", "--out", str(out))  # fmt: skip
-            light = json.loads((out / "records" / "000000.json").read_text())["light"]
+            light = json.loads((out / "records" / "000000.json").read_text())["light"]["source"]
             rows.append(f"| {scene} | {light} |")
             photo = cv2.imread(str(temp / "data" / "scenes" / scene / "color.png"))
             composite = cv2.imread(str(out / "images" / "000000.png"))
