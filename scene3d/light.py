@@ -32,7 +32,7 @@ from scene3d.camera import Intrinsics
 from scene3d.checks import is_number
 from scene3d.compose import Layer
 from scene3d.errors import excerpt
-from scene3d.geometry import SceneGeometry, SupportSurface
+from scene3d.geometry import SupportSurface
 from scene3d.render import Lighting, RenderedObject, Renderer
 from scene3d.scene import Scene
 
@@ -170,11 +170,18 @@ def angles_of(down: np.ndarray, travel: np.ndarray) -> tuple[float, float]:
     return (0.0 if azimuth > 360.0 - 1e-9 else azimuth), elevation
 
 
-def scene_light(request: LightRequest, scene: Scene, geometry: SceneGeometry, darkness: float) -> SceneLight:
-    """The SceneLight for ``request`` on a scene: a given direction casts shadows of
-    ``darkness``; ``auto`` uses estimate_light where its evidence holds."""
-    down = np.asarray(geometry.gravity.down, np.float64)
-    overhead = (float(down[0]), float(down[1]), float(down[2]))
+def scene_light(
+    request: LightRequest,
+    scene: Scene,
+    surfaces: tuple[SupportSurface, ...],
+    down: np.ndarray,
+    darkness: float,
+) -> SceneLight:
+    """The SceneLight for ``request`` on a scene whose gravity is ``down`` (camera frame): a given
+    direction casts shadows of ``darkness``; ``auto`` uses estimate_light over ``surfaces``
+    where its evidence holds."""
+    down = np.asarray(down, np.float64)
+    overhead = _tuple(down)
     if request.mode in ("overhead", "none"):
         return SceneLight(request.mode, overhead, 0.0, f"asked: {request.mode}")
     if request.mode == "direction":
@@ -183,7 +190,7 @@ def scene_light(request: LightRequest, scene: Scene, geometry: SceneGeometry, da
         return SceneLight(
             "directional", _tuple(travel), float(darkness), source, request.azimuth_deg, request.elevation_deg
         )
-    estimate = estimate_light(scene, geometry)
+    estimate = estimate_light(scene, surfaces, down)
     if estimate.travel is None:
         return SceneLight("overhead", overhead, 0.0, f"overhead: {estimate.reason}")
     return SceneLight(
@@ -228,9 +235,10 @@ class EstimateParams:
             relative to the lit support (mean linear luminances)...
         min_margin: ...and darker by at least this much than the median candidate's...
         min_shadow_px: ...over at least this many pixels...
-        agree_deg, min_agreeing: ...and at least this many of the objects (and half of those
-            with a shadow), each read alone, find their best direction within ``agree_deg`` of it,
-            for the estimate to be used.
+        agree_deg, min_agreeing, min_agreeing_share: ...and at least ``min_agreeing`` of the
+            objects, and this share of those with a shadow, each read alone, find their best
+            direction within ``agree_deg`` of it, for the estimate to be used (a room's furniture
+            often throws its shadow out of view, so a share, not a majority).
         max_points: standing-object points kept (evenly) for the search.
     """
 
@@ -245,6 +253,7 @@ class EstimateParams:
     min_shadow_px: int = 200
     agree_deg: float = 30.0
     min_agreeing: int = 2
+    min_agreeing_share: float = 0.2
     max_points: int = 6000
 
 
@@ -266,20 +275,24 @@ class _Evidence:
 
 
 def estimate_light(
-    scene: Scene, geometry: SceneGeometry, params: EstimateParams = EstimateParams()
+    scene: Scene,
+    surfaces: tuple[SupportSurface, ...],
+    down: np.ndarray,
+    params: EstimateParams = EstimateParams(),
 ) -> LightEstimate:
     """The dominant light's direction from the shadows the frame's standing objects cast on its
-    support surfaces: every candidate direction (azimuth steps x elevations) projects those
-    objects' 3D points (from the depth) along it onto their surface, and the direction whose
-    predicted shadow best separates dark support from the lit support around the objects (Fisher's
+    support ``surfaces`` (gravity ``down``, camera frame): every candidate direction (azimuth
+    steps x elevations) projects those objects' 3D points (from the depth) along it onto their
+    surface, and the direction whose predicted shadow best separates dark support from the lit
+    support around the objects (Fisher's
     criterion on linear luminance: the squared gap of the means over the sum of the variances)
     wins. It is used only where the evidence holds (EstimateParams' gates: enough shadowed
     support, dark enough, darker than most directions', and the objects' own best directions
     agreeing with it, as a real light's shadows do and dark textures do not); else the reason."""
-    evidence = [e for s in geometry.targets for e in _object_evidence(scene, s, params)]
+    evidence = [e for s in surfaces for e in _object_evidence(scene, s, params)]
     if not evidence:
         return LightEstimate(None, 0.0, "no standing objects on the support surfaces to read shadows from")
-    down = np.asarray(geometry.gravity.down, np.float64)
+    down = np.asarray(down, np.float64)
     candidates = [
         (float(az), el)
         for el in params.elevations_deg
@@ -307,7 +320,7 @@ def estimate_light(
         pixels < params.min_shadow_px
         or contrast > params.max_contrast
         or margin < params.min_margin
-        or agree < max(params.min_agreeing, math.ceil(len(voters) / 2))
+        or agree < max(params.min_agreeing, math.ceil(params.min_agreeing_share * len(voters)))
     ):
         return LightEstimate(
             None,

@@ -114,7 +114,7 @@ class CompositeParams:
         "AZ,EL, 0 (off) to 1",
     )  # fmt: skip
     light: str = setting(
-        "overhead", frames_only=True,
+        "overhead",
         help="the light objects are lit and shadowed by: overhead (soft, contact shadows), AZ,EL (a "
         "direction in degrees: azimuth from the view direction towards the right, elevation above the "
         "horizon; cast shadows), auto (the direction of the frame's own shadows where they show one, "
@@ -164,6 +164,13 @@ class CompositeParams:
     def shadow_params(self) -> ShadowParams:
         """The contact shadows' shape at this darkness."""
         return ShadowParams(strength=self.shadow)
+
+    def contact_shadow_params(self, light_kind: str) -> ShadowParams:
+        """The contact shadows under a light of ``light_kind`` (scene3d.light.SceneLight.kind):
+        at this darkness under the overhead light, at half beside a directional light's cast
+        shadows, none without light."""
+        share = {"overhead": 1.0, "directional": 0.5, "none": 0.0}[light_kind]
+        return ShadowParams(strength=share * self.shadow)
 
     @property
     def blur_noise_params(self) -> BlurNoiseParams | None:
@@ -269,7 +276,7 @@ def prepare_scene(scene: Scene, geometry: SceneGeometry, params: CompositeParams
         occlusion_reference(scene.depth_m, params.occlusion),
         blur_noise_profile(scene.rgb) if params.blur_noise else None,
         scene_depth_sensor(scene, geometry) if params.sensor_depth else None,
-        scene_light(parse_light(params.light), scene, geometry, params.shadow),
+        scene_light(parse_light(params.light), scene, geometry.targets, geometry.gravity.down, params.shadow),
     )
 
 
@@ -297,6 +304,28 @@ def visible_counts(reference: OcclusionReference, objects: list[RenderedObject])
         (int(np.count_nonzero(instances[rendered.layer.box] == index + 1)), rendered.silhouette.px_count_all)
         for index, rendered in enumerate(objects)
     ]
+
+
+def cast_shadowed(
+    prepared: PreparedScene, objects: list[RenderedObject], background_rgb: np.ndarray, renderer: Renderer
+) -> tuple[list[RenderedObject], np.ndarray]:
+    """The objects and the background (H, W, 3) uint8 darkened by the cast shadows of the
+    prepared scene's light (scene3d.light.cast_shadow_light: onto the scene's depth, holes filled
+    as the occlusion reference fills them, and onto the other objects); unchanged for a light
+    that is not directional."""
+    if prepared.light.kind != "directional":
+        return objects, background_rgb
+    scene = prepared.scene
+    instances = visible_instance_map(prepared.occlusion, objects)
+    surface = prepared.occlusion.surface_m
+    scene_depth = np.where(scene.depth_m > 0, scene.depth_m, np.where(np.isfinite(surface), surface, 0.0))
+    depth = composite_depth(
+        scene_depth, instances, [o.depth_m for o in objects], [o.layer.origin_xy for o in objects]
+    )
+    factors = cast_shadow_light(
+        scene.intrinsics, (scene_depth, depth), instances, objects, prepared.light, renderer
+    )
+    return lit_objects(objects, factors, instances), lit_background(background_rgb, factors)
 
 
 def _fraction(visible: int, total: int) -> float:
@@ -437,27 +466,15 @@ class Compositor:
     def _shadowed(
         self, prepared: PreparedScene, objects: list[RenderedObject]
     ) -> tuple[list[RenderedObject], np.ndarray]:
-        """The objects and the background under the scene's light: contact shadows (at half
-        darkness beside a directional light's cast shadows, which darken the scene and the other
-        objects), none for no light."""
+        """The objects and the background under the scene's light: contact shadows as
+        CompositeParams.contact_shadow_params says, and a directional light's cast shadows."""
         scene, light = prepared.scene, prepared.light
         if light.kind == "none":
             return objects, scene.rgb
         placements = [o.placement for o in objects]
-        if light.kind == "overhead":
-            return objects, contact_shadowed(scene.rgb, prepared.space, placements, self.params.shadow_params)
-        contact = ShadowParams(strength=0.5 * self.params.shadow)
+        contact = self.params.contact_shadow_params(light.kind)
         background = contact_shadowed(scene.rgb, prepared.space, placements, contact)
-        instances = visible_instance_map(prepared.occlusion, objects)
-        surface = prepared.occlusion.surface_m
-        scene_depth = np.where(scene.depth_m > 0, scene.depth_m, np.where(np.isfinite(surface), surface, 0.0))
-        depth = composite_depth(
-            scene_depth, instances, [o.depth_m for o in objects], [o.layer.origin_xy for o in objects]
-        )
-        factors = cast_shadow_light(
-            scene.intrinsics, (scene_depth, depth), instances, objects, light, self.renderer
-        )
-        return lit_objects(objects, factors, instances), lit_background(background, factors)
+        return cast_shadowed(prepared, objects, background, self.renderer)
 
     def _accepted(
         self, image: _Image, draw: _Draw, count: int, rng: np.random.Generator

@@ -63,9 +63,9 @@ from scene3d.geometry import (
     scene_cloud,
     support_surfaces,
 )
-from scene3d.light import SceneLight
+from scene3d.light import SceneLight, parse_light, scene_light
 from scene3d.objects import ObjectAsset
-from scene3d.pipeline import CompositeParams, Compositor, PreparedScene, visible_instance_map
+from scene3d.pipeline import CompositeParams, Compositor, PreparedScene, cast_shadowed, visible_instance_map
 from scene3d.placement import (
     Cylinder,
     Placement,
@@ -493,6 +493,14 @@ class SequenceLook:
     blur_noise: BlurNoiseProfile | None
     depth_sensor: DepthSensor | None
     measured_on: tuple[int, ...] = field(default_factory=tuple)
+    light: SceneLight | None = None
+
+    def frame_light(self, world_from_camera: np.ndarray, world: SequenceWorld) -> SceneLight:
+        """The sequence's light in the camera of a frame at pose ``world_from_camera`` (``light``
+        holds its travel in the world frame; the overhead light when there is none)."""
+        light = self.light or SceneLight("overhead", tuple(-world.up), 0.0, "asked: overhead")
+        travel = world_from_camera[:3, :3].T @ np.asarray(light.travel)
+        return replace(light, travel=(float(travel[0]), float(travel[1]), float(travel[2])))
 
 
 def sequence_look(
@@ -502,16 +510,20 @@ def sequence_look(
     renderer: Renderer,
     params: CompositeParams,
 ) -> SequenceLook:
-    """The sequence's fixed appearance (see SequenceLook): gains on the keyframe where each
-    object shows the most pixels; the colour and depth sensors on the first keyframe (its
-    depth noise on the readings of the world's target surfaces)."""
+    """The sequence's fixed appearance (see SequenceLook): its light, from the first keyframe
+    (scene3d.light.scene_light: a direction given in that keyframe's camera, or the one its
+    shadows show), fixed in the world; gains on the keyframe where each object shows the most
+    pixels, lit by it; the colour and depth sensors on the first keyframe (its depth noise on
+    the readings of the world's target surfaces)."""
+    light = sequence_light(sequence, world, params)
+    look = SequenceLook((), None, None, light=light)
     best_pixels = [0] * len(objects)
     gains: list[np.ndarray | None] = [None] * len(objects)
     measured_on = [world.keyframes[0]] * len(objects)
     for i in world.keyframes:
         scene = sequence.frames[i].load()
         camera_from_world = np.linalg.inv(sequence.poses[i])
-        lighting = _lighting(world, sequence.poses[i], params)
+        lighting = _lighting(look.frame_light(sequence.poses[i], world), params)
         rendered = render_objects(
             scene.intrinsics,
             frame_placements(objects, camera_from_world),
@@ -537,13 +549,29 @@ def sequence_look(
         blur_noise_profile(first.rgb) if params.blur_noise else None,
         measure_depth_sensor(first.depth_m, on_targets & first.valid_depth) if params.sensor_depth else None,
         tuple(measured_on),
+        light,
     )
 
 
-def _lighting(world: SequenceWorld, world_from_camera: np.ndarray, params: CompositeParams) -> Lighting:
-    """The key light from above (the world's down in this camera)."""
-    down = world_from_camera[:3, :3].T @ -world.up
-    return Lighting(key_direction=tuple(down), key_intensity=params.lighting_intensity)
+def sequence_light(sequence: Sequence, world: SequenceWorld, params: CompositeParams) -> SceneLight:
+    """The light of ``params.light`` on the first keyframe (its support surfaces are found again
+    for ``auto``), its travel turned into the world frame."""
+    first = world.keyframes[0]
+    scene, pose = sequence.frames[first].load(), sequence.poses[first]
+    down = pose[:3, :3].T @ -world.up
+    request = parse_light(params.light)
+    surfaces: tuple[SupportSurface, ...] = ()
+    if request.mode == "auto":
+        gravity = Gravity(down, "the sequence's", 1.0)
+        surfaces = tuple(support_surfaces(scene, scene_cloud(scene), gravity))
+    light = scene_light(request, scene, surfaces, down, params.shadow)
+    travel = pose[:3, :3] @ np.asarray(light.travel) if light.kind == "directional" else -world.up
+    return replace(light, travel=(float(travel[0]), float(travel[1]), float(travel[2])))
+
+
+def _lighting(light: SceneLight, params: CompositeParams) -> Lighting:
+    """The renderer's key light along a frame's light (from above but for a directional one)."""
+    return Lighting(key_direction=light.travel, key_intensity=params.lighting_intensity)
 
 
 @dataclass(frozen=True, eq=False)
@@ -568,20 +596,23 @@ def frame_composite(
     scene = sequence.frames[index].load()
     pose = sequence.poses[index]
     camera_from_world = np.linalg.inv(pose)
-    lighting = _lighting(world, pose, params)
+    light = look.frame_light(pose, world)
     rendered = render_objects(
         scene.intrinsics,
         frame_placements(objects, camera_from_world),
         compositor.renderer,
-        lighting,
+        _lighting(light, params),
         params.antialias,
     )
     occlusion = occlusion_reference(scene.depth_m, params.occlusion)
-    overhead = SceneLight("overhead", tuple(float(x) for x in lighting.key_direction), 0.0, "the world's up")
-    frame = PreparedScene(scene, None, None, occlusion, look.blur_noise, look.depth_sensor, overhead)
-    light = world_shadow_light(scene, camera_from_world, objects, world.targets, params.shadow_params)
-    composite = compositor.compose(frame, rendered, shadowed(scene.rgb, light), rng, list(look.gains))
-    composite = replace(composite, scene_id=sequence.sequence_id)
+    frame = PreparedScene(scene, None, None, occlusion, look.blur_noise, look.depth_sensor, light)
+    contact = params.contact_shadow_params(light.kind)
+    contact_light = world_shadow_light(scene, camera_from_world, objects, world.targets, contact)
+    background = shadowed(scene.rgb, contact_light)
+    rendered, background = cast_shadowed(frame, rendered, background, compositor.renderer)
+    composite = compositor.compose(frame, rendered, background, rng, list(look.gains))
+    recorded = None if params.light == "overhead" else light
+    composite = replace(composite, scene_id=sequence.sequence_id, light=recorded)
     return composite, base_residuals_m(scene, pose, objects, world.targets)
 
 

@@ -172,7 +172,7 @@ def _shadowed_table_frame(
 @pytest.mark.parametrize(("azimuth_deg", "elevation_deg"), [(140.0, 40.0), (230.0, 50.0)])
 def test_auto_finds_the_light_of_a_frame_with_hard_shadows(renderer, azimuth_deg, elevation_deg) -> None:
     scene, geometry = _shadowed_table_frame(renderer, azimuth_deg, elevation_deg)
-    estimate = estimate_light(scene, geometry)
+    estimate = estimate_light(scene, geometry.targets, geometry.gravity.down)
     assert estimate.travel is not None, estimate.reason
     truth = travel_from_angles(DOWN, azimuth_deg, elevation_deg)
     angle = math.degrees(math.acos(float(np.clip(estimate.travel @ truth, -1, 1))))
@@ -182,7 +182,7 @@ def test_auto_finds_the_light_of_a_frame_with_hard_shadows(renderer, azimuth_deg
 
 def test_auto_falls_back_to_overhead_without_shadows(renderer) -> None:
     scene, geometry = _shadowed_table_frame(renderer, 0.0, None)
-    estimate = estimate_light(scene, geometry)
+    estimate = estimate_light(scene, geometry.targets, geometry.gravity.down)
     assert estimate.travel is None
     assert "no clear shadow direction" in estimate.reason
     assert isinstance(geometry.gravity, Gravity)

@@ -305,6 +305,8 @@ def _finish(
     }
     if trajectory is not None:
         summary["pose_error_against_the_trajectory"] = pose_errors(sequence.poses, trajectory)
+    if config.composite.light != "overhead":
+        summary["light"] = {"asked": config.composite.light, **video.look.light.record()}
     write_member(folder, "summary.json", json_bytes(summary))
     manifest = {
         "scene3d_version": __version__,
