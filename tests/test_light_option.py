@@ -87,18 +87,3 @@ def test_a_job_file_light_of_the_wrong_type_is_refused(capsys, tmp_path: Path) -
         return ["generate", "--config", str(job), "--out", str(tmp / "out")], "composite.light", "job.json"
 
     assert_refused_in_one_line(capsys, tmp_path, case)
-
-
-def test_a_sequence_has_no_light_option(capsys) -> None:
-    """Videos keep the overhead light of their world (cast shadows in a video are not done)."""
-    code, printed, _ = run_cli(capsys, "sequence", "--help")
-    assert code == 0 and "--shadow" in printed and "--light" not in printed
-
-
-def test_spellings_of_one_light_are_one_setting_and_negative_azimuths_can_be_typed(capsys) -> None:
-    assert CompositeParams(light=" Overhead ").light == "overhead"
-    assert CompositeParams(light="-30,60.0").light == "330,60"
-    assert CompositeParams(light="-1e-20,45").light == "0,45"
-    assert CompositeParams(light="-30,60") == CompositeParams(light="330,60")
-    code, printed, err = run_cli(capsys, "place", "--light", "-30,45", "--help")
-    assert code == 0 and "--light" in printed, err

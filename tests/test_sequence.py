@@ -14,7 +14,7 @@ from scipy.spatial.transform import Rotation
 from scene3d.camera import Intrinsics
 from scene3d.errors import InputError
 from scene3d.io.catalog import load_objects
-from scene3d.io.images import encode_png
+from scene3d.io.images import encode_png, read_image
 from scene3d.io.sequences import (
     quaternion_pose,
     read_log_trajectory,
@@ -214,6 +214,39 @@ def test_a_sequence_composites_with_the_settings_place_takes(kitchen_video, tmp_
     for index, image in enumerate(images):
         same = image.read_bytes() == (changed / "images" / image.name).read_bytes()
         assert same == (index not in annotated), image.name
+
+
+def test_a_sequence_is_lit_by_one_light_fixed_in_its_world(realdata, tmp_path: Path, capsys) -> None:
+    """``--light auto`` on the ICL living room reads the window's light from the first keyframe's
+    shadows and keeps it in the world: every frame's objects cast shadows along it (pixels beside
+    them darker than under the overhead light), annotations unchanged, the light recorded."""
+    folder = str(realdata / "sequences" / "icl_livingroom")
+    base = [
+        "sequence",
+        "--scene",
+        folder,
+        "--assets",
+        "soda_can,mug,bottle",
+        "--per-image",
+        "4",
+        "--seed",
+        "1",
+    ]
+    base += ["--no-previews"]
+    assert run_cli(capsys, *base, "--out", str(tmp_path / "overhead"))[0] == 0
+    assert run_cli(capsys, *base, "--light", "auto", "--out", str(tmp_path / "auto"))[0] == 0
+    overhead, auto = tmp_path / "overhead", tmp_path / "auto"
+    assert (overhead / "coco.json").read_bytes() == (auto / "coco.json").read_bytes()
+    light = json.loads((auto / "summary.json").read_text())["light"]
+    assert light["kind"] == "directional" and light["source"].startswith("estimated"), light
+    assert 0.1 <= light["darkness"] <= 0.8
+    records = [json.loads(p.read_text())["light"] for p in sorted((auto / "records").iterdir())]
+    assert len({json.dumps(r["source"]) for r in records}) == 1 and len(records) == 5
+    for name in sorted(p.name for p in (overhead / "images").iterdir()):
+        plain = read_image(overhead / "images" / name).astype(int).sum(axis=2)
+        lit = read_image(auto / "images" / name).astype(int).sum(axis=2)
+        background = read_image(auto / "instances" / name) == 0
+        assert np.count_nonzero(background & (lit < plain - 30)) > 100, name  # cast shadows in every frame
 
 
 def test_objects_on_the_real_icl_floor_stay_on_it_in_every_frame(realdata, tmp_path: Path) -> None:

@@ -12,6 +12,8 @@ distractors, then writes:
   distractors outlined in magenta (they are in no annotation file);
 - ``light_real.jpg``: per real frame, the photograph beside ``place --light auto`` on it, with the
   light each used in its caption;
+- ``light_sequence.jpg``: the first frame of ``sequence`` on the ICL living room under the overhead
+  light and under ``--light auto``;
 
 and prints the visible-fraction histograms and the lights as Markdown.
 """
@@ -112,6 +114,16 @@ def main() -> None:
             pictures += [caption(photo, f"{scene}: the photograph"), caption(composite, light)]
         cv2.imwrite(str(args.out / "light_real.jpg"), grid(pictures, 2), [cv2.IMWRITE_JPEG_QUALITY, 85])
         print("\n| scene | --light auto used |\n|---|---|\n" + "\n".join(rows))
+
+        pictures, icl = [], args.realdata / "sequences" / "icl_livingroom"
+        for light in ("overhead", "auto"):
+            out = temp / f"icl_{light}"
+            run("sequence", "--scene", str(icl), "--assets", "soda_can,mug,bottle", "--per-image", "4",
+                "--seed", "1", "--light", light, "--no-previews", "--out", str(out))  # fmt: skip
+            used = json.loads((out / "summary.json").read_text()).get("light", {"source": "overhead"})
+            frame = cv2.imread(str(out / "images" / "000000.png"))
+            pictures.append(caption(frame, f"--light {light}: {used['source']}"))
+        cv2.imwrite(str(args.out / "light_sequence.jpg"), grid(pictures, 2), [cv2.IMWRITE_JPEG_QUALITY, 85])
 
 
 if __name__ == "__main__":
