@@ -147,7 +147,7 @@ class CompositeParams:
     )  # fmt: skip
     rejection_budget: int = setting(20, low=1, high=1_000_000)
     visibility: tuple[float, float] | None = setting(
-        None, low=0.0, high=1.0, frames_only=True,
+        None, low=0.0, high=1.0,
         help="occlusion on request: every object's visible fraction in LOW-HIGH (e.g. 0.3-0.7), "
         "hidden by the scene, by other objects or by the image border (default: any)",
     )  # fmt: skip

@@ -64,8 +64,15 @@ from scene3d.geometry import (
     support_surfaces,
 )
 from scene3d.light import SceneLight, parse_light, scene_light
-from scene3d.objects import ObjectAsset
-from scene3d.pipeline import CompositeParams, Compositor, PreparedScene, cast_shadowed, visible_instance_map
+from scene3d.objects import ObjectAsset, RestingPose
+from scene3d.pipeline import (
+    CompositeParams,
+    Compositor,
+    PreparedScene,
+    cast_shadowed,
+    visible_counts,
+    visible_instance_map,
+)
 from scene3d.placement import (
     Cylinder,
     Placement,
@@ -368,37 +375,71 @@ def place_in_world(
     count: int,
     rng: np.random.Generator,
     params: CompositeParams = CompositeParams(),
+    renderer: Renderer | None = None,
 ) -> list[WorldObject]:
     """Up to ``count`` objects drawn from ``assets`` stood on the world's target surfaces (see
     the module docstring), by the placement settings of ``params`` (upright probability,
     clearance, margin, depth range, attempts per object) and its rejection budget: objects given
-    up (no free spot after the attempts) before placement stops short of the count asked."""
-    rules = params.placement
-    targets = world.targets
-    areas = np.array([s.outline.area for s in targets])
-    for surface in targets:
-        shapely.prepare(surface.outline)
-    cameras = sequence.poses[:, :3, 3]
-    obstacles = [plane_obstacles(world.points_m, surface, rules.clearance_m) for surface in targets]
+    up (no free spot after the attempts) before placement stops short of the count asked.
+
+    With ``params.visibility`` (LOW, HIGH), occlusion on request on the first keyframe: each
+    object gets a target visible fraction drawn in the range, and of up to three rounds of
+    ``params.visibility_candidates`` free spots (rendered there with ``renderer``, against that
+    frame's depth and the objects already standing), the one nearest the target that keeps every
+    object's visible fraction in the range; an object with none is given up."""
     placed: list[WorldObject] = []
     given_up = 0
+    spots = _FreeSpots(world, sequence, params)
     for _ in range(count):
         if given_up >= params.rejection_budget:
             break
         asset = assets[int(rng.integers(len(assets)))]
-        rest = choose_rest(asset, rng, rules.upright)
+        rest = choose_rest(asset, rng, params.placement.upright)
+        if params.visibility is None:
+            found = spots.draw(asset, rest, placed, rng)
+        else:
+            if renderer is None:
+                raise ValueError("occlusion on request renders candidates: give a renderer")
+            found = _visible_spot(spots, asset, rest, placed, rng, renderer)
+        if found is None:
+            given_up += 1
+        else:
+            placed.append(found)
+    return placed
+
+
+class _FreeSpots:
+    """Where objects may stand in a world: free spots on its target surfaces, drawn as
+    place_in_world draws them (area-weighted surface, uniform base, clear of the scene's points,
+    the other objects and the surface's border, within the depth range of some camera)."""
+
+    def __init__(self, world: SequenceWorld, sequence: Sequence, params: CompositeParams) -> None:
+        self.world, self.sequence, self.params = world, sequence, params
+        self.areas = np.array([s.outline.area for s in world.targets])
+        for surface in world.targets:
+            shapely.prepare(surface.outline)
+        self.cameras = sequence.poses[:, :3, 3]
+        clearance = params.placement.clearance_m
+        self.obstacles = [plane_obstacles(world.points_m, surface, clearance) for surface in world.targets]
+
+    def draw(
+        self, asset: ObjectAsset, rest: RestingPose, placed: list[WorldObject], rng: np.random.Generator
+    ) -> WorldObject | None:
+        """A free spot for ``asset`` resting as ``rest`` among ``placed``, or None after the
+        placement's attempts."""
+        rules, targets = self.params.placement, self.world.targets
         radius = rest.footprint_radius_m + rules.margin_m
         for _ in range(rules.attempts_per_object):
-            index = int(rng.choice(len(targets), p=areas / areas.sum()))
+            index = int(rng.choice(len(targets), p=self.areas / self.areas.sum()))
             surface = targets[index]
             uv = _draw_in(surface.outline, rng)
             disc = disc_points(uv, radius)
             if not shapely.contains_xy(surface.outline, disc[:, 0], disc[:, 1]).all():
                 continue
             base = surface.from_plane_uv(uv)
-            if np.min(np.linalg.norm(cameras - base, axis=1)) > rules.max_depth_m:
+            if np.min(np.linalg.norm(self.cameras - base, axis=1)) > rules.max_depth_m:
                 continue
-            if obstacles[index].blocks(uv, radius, rest.height_m + rules.margin_m):
+            if self.obstacles[index].blocks(uv, radius, rest.height_m + rules.margin_m):
                 continue
             if any(
                 cylinders_meet(
@@ -415,13 +456,48 @@ def place_in_world(
             ):
                 continue
             stand = upright_pose(surface, uv, float(rng.uniform(0.0, 2.0 * np.pi)))
-            placed.append(
-                WorldObject(asset, stand @ rest.transform, index, uv, rest.footprint_radius_m, rest.height_m)
+            return WorldObject(
+                asset, stand @ rest.transform, index, uv, rest.footprint_radius_m, rest.height_m
             )
-            break
-        else:
-            given_up += 1
-    return placed
+        return None
+
+
+def _visible_spot(
+    spots: _FreeSpots,
+    asset: ObjectAsset,
+    rest: RestingPose,
+    placed: list[WorldObject],
+    rng: np.random.Generator,
+    renderer: Renderer,
+) -> WorldObject | None:
+    """place_in_world's spot for an object under occlusion on request (see there), or None."""
+    params, sequence = spots.params, spots.sequence
+    low, high = params.visibility
+    target = float(rng.uniform(low, high))
+    first = spots.world.keyframes[0]
+    scene = sequence.frames[first].load()
+    camera_from_world = np.linalg.inv(sequence.poses[first])
+    occlusion = occlusion_reference(scene.depth_m, params.occlusion)
+    lighting = Lighting(key_direction=tuple(camera_from_world[:3, :3] @ -spots.world.up))
+    standing = render_objects(
+        scene.intrinsics, frame_placements(placed, camera_from_world), renderer, lighting
+    )
+    for _ in range(3):
+        drawn = [spots.draw(asset, rest, placed, rng) for _ in range(params.visibility_candidates)]
+        candidates = [c for c in drawn if c is not None]
+        if not candidates:
+            return None
+        rendered = render_objects(
+            scene.intrinsics, frame_placements(candidates, camera_from_world), renderer, lighting
+        )
+        fits = []
+        for index, candidate in enumerate(rendered):
+            fractions = [v / t if t else 0.0 for v, t in visible_counts(occlusion, [*standing, candidate])]
+            if all(low <= f <= high for f in fractions):
+                fits.append((abs(fractions[-1] - target), index))
+        if fits:
+            return candidates[min(fits)[1]]
+    return None
 
 
 def frame_placements(objects: list[WorldObject], camera_from_world: np.ndarray) -> list[Placement]:

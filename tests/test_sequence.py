@@ -249,6 +249,26 @@ def test_a_sequence_is_lit_by_one_light_fixed_in_its_world(realdata, tmp_path: P
         assert np.count_nonzero(background & (lit < plain - 30)) > 100, name  # cast shadows in every frame
 
 
+def test_occlusion_on_request_in_a_sequence_holds_on_its_first_keyframe(realdata, tmp_path: Path) -> None:
+    """``--visibility`` in a video: objects stood where the first keyframe shows each 30-70%,
+    hidden by the room or by one another, still resting on the floor in every frame."""
+    folder = str(realdata / "sequences" / "icl_livingroom")
+    params = CompositeParams(visibility=(0.3, 0.7))
+    config = SequenceConfig(
+        folder, assets=("soda_can", "mug", "bottle"), per_image=5, seed=1, previews=False, composite=params
+    )
+    summary = run_sequence(config, tmp_path / "icl")
+    reached = summary["visibility"]
+    assert summary["objects_placed"] >= 1 and reached["objects"] == summary["objects_placed"]
+    assert reached["measured_on_frame"] == 0 and reached["in_range_share"] >= 0.9
+    coco = json.loads((tmp_path / "icl" / "coco.json").read_text())
+    first = [a["visib_fract"] for a in coco["annotations"] if a["image_id"] == 0]
+    assert first and all(0.3 <= f <= 0.7 for f in first)
+    drift = json.loads((tmp_path / "icl" / "drift.json").read_text())
+    measured = [v for frame in drift["base_residual_m"] for v in frame if v is not None]
+    assert measured and max(abs(v) for v in measured) < 0.01  # every base within 1 cm of the floor
+
+
 def test_objects_on_the_real_icl_floor_stay_on_it_in_every_frame(realdata, tmp_path: Path) -> None:
     folder = str(realdata / "sequences" / "icl_livingroom")
     config = SequenceConfig(

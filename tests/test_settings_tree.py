@@ -66,7 +66,6 @@ def test_a_video_is_not_offered_what_means_nothing_in_a_world() -> None:
         "composite.placement.positions",
         "composite.min_visible",
         "composite.max_overlap",
-        "composite.visibility",
         "composite.distractors_per_image",
     }
     with pytest.raises(SystemExit):

@@ -287,9 +287,11 @@ def _sequence(args: argparse.Namespace) -> int:
         f"{summary['pose_source']}; {drift}"
     )
     if summary["objects_placed"] < summary["objects_asked"]:
+        asked = summary.get("visibility", {}).get("asked")
+        why = f"no more free spots {asked[0]:g}-{asked[1]:g} visible in frame 0" if asked else "no free spot"
         print(
             f"scene3d: {summary['objects_placed']} of {summary['objects_asked']} objects placed: "
-            "the surfaces seen had no free spot for more",
+            f"the surfaces seen had {why} for more",
             file=sys.stderr,
         )
     error = summary.get("pose_error_against_the_trajectory")

@@ -36,7 +36,7 @@ from scene3d.io.images import encode_jpeg, read_rgb
 from scene3d.io.sequences import read_sequence
 from scene3d.io.tum import TUM_INTRINSICS
 from scene3d.jobs.engines import make_engine
-from scene3d.jobs.generate import MAX_OBJECTS_PER_IMAGE
+from scene3d.jobs.generate import MAX_OBJECTS_PER_IMAGE, visibility_summary
 from scene3d.pipeline import CompositeParams, Compositor
 from scene3d.render import PyrenderRenderer
 from scene3d.settings import check_ranges, frames_only_changed, nested, plain, setting
@@ -211,13 +211,15 @@ def run_sequence(
     assets = catalog.load_objects(list(config.assets), data)
     params = config.composite
     world = analyse_sequence(sequence, config.keyframe_step)
-    objects = place_in_world(
-        world, sequence, assets, config.per_image, np.random.default_rng([config.seed, 0]), params
-    )
-    if not objects:
-        raise InputError(config.sequence, "no object could be placed on the sequence's support surfaces")
     renderer = PyrenderRenderer()
     try:
+        rng = np.random.default_rng([config.seed, 0])
+        objects = place_in_world(world, sequence, assets, config.per_image, rng, params, renderer)
+        if not objects:
+            visible = params.visibility
+            why = f", {visible[0]:g}-{visible[1]:g} visible in the first keyframe" if visible else ""
+            where = "the sequence's support surfaces"
+            raise InputError(config.sequence, f"no object could be placed on {where}{why}")
         look = sequence_look(sequence, world, objects, renderer, params)
     finally:
         renderer.close()
@@ -305,6 +307,12 @@ def _finish(
     }
     if trajectory is not None:
         summary["pose_error_against_the_trajectory"] = pose_errors(sequence.poses, trajectory)
+    if config.composite.visibility is not None:
+        first = [a["visib_fract"] for a in records.read(world.keyframes[0])["coco_annotations"]]
+        summary["visibility"] = {
+            "measured_on_frame": world.keyframes[0],
+            **visibility_summary(first, config.composite.visibility),
+        }
     if config.composite.light != "overhead":
         summary["light"] = {"asked": config.composite.light, **video.look.light.record()}
     write_member(folder, "summary.json", json_bytes(summary))
