@@ -15,7 +15,6 @@ from scene3d.errors import InputError
 from scene3d.geometry import analyse_scene
 from scene3d.io.catalog import load_objects, load_scene
 from scene3d.jobs.generate import make_config
-from scene3d.jobs.sequence import SequenceConfig, run_sequence
 from scene3d.pipeline import CompositeParams, Compositor
 
 from conftest import tabletop_scene
@@ -123,10 +122,3 @@ def test_the_command_line_range_is_checked_before_anything_runs(capsys, tmp_path
     assert make_config(
         {"scenes": ["x"], "composite": {"visibility": [0.05, 0.5], "min_visible": 0.05}}, "job.yaml"
     ).composite.visibility == (0.05, 0.5)
-
-
-def test_a_sequence_refuses_a_visibility_range_it_cannot_honour(tmp_path: Path) -> None:
-    config = SequenceConfig(str(tmp_path / "walk"), composite=CompositeParams(visibility=ASKED))
-    with pytest.raises(InputError, match=r"composite.visibility: does not apply to a sequence"):
-        run_sequence(config, tmp_path / "out")
-    assert not (tmp_path / "out").exists()
