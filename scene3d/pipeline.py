@@ -328,7 +328,8 @@ def cast_shadowed(
     return lit_objects(objects, factors, instances), lit_background(background_rgb, factors)
 
 
-def _fraction(visible: int, total: int) -> float:
+def visible_fraction(visible: int, total: int) -> float:
+    """An object's visible share from its visible_counts (0 for an empty silhouette)."""
     return visible / total if total else 0.0
 
 
@@ -360,7 +361,7 @@ def _breach(
             return f"under {params.min_visible:.0%} visible"
     if params.visibility is not None:
         low, high = params.visibility
-        if any(not low <= _fraction(*c) <= high for c in counts[exempt:]):
+        if any(not low <= visible_fraction(*c) <= high for c in counts[exempt:]):
             return f"visible outside {low:.0%}-{high:.0%}"
     return None
 
@@ -570,7 +571,7 @@ class Compositor:
                         objects = [*accepted, candidate]
                         counts = visible_counts(prepared.occlusion, objects)
                         if _breach(objects, counts, prepared.occlusion, params, first) is None:
-                            fits.append((abs(_fraction(*counts[-1]) - target), i))
+                            fits.append((abs(visible_fraction(*counts[-1]) - target), i))
                 if fits:
                     best = candidates[min(fits)[1]]
                     break

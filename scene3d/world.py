@@ -47,7 +47,8 @@ from scene3d.appearance import (
     footprint_outline,
     shadow_factors,
 )
-from scene3d.compose import occlusion_reference
+from scene3d.camera import Intrinsics
+from scene3d.compose import OcclusionReference, occlusion_reference
 from scene3d.composite import Composite
 from scene3d.errors import InputError
 from scene3d.geometry import (
@@ -71,6 +72,7 @@ from scene3d.pipeline import (
     PreparedScene,
     cast_shadowed,
     visible_counts,
+    visible_fraction,
     visible_instance_map,
 )
 from scene3d.placement import (
@@ -82,7 +84,7 @@ from scene3d.placement import (
     plane_obstacles,
     upright_pose,
 )
-from scene3d.render import Lighting, Renderer, render_objects
+from scene3d.render import Lighting, RenderedObject, Renderer, render_objects
 from scene3d.scene import Scene
 from scene3d.sensor import DepthSensor, measure_depth_sensor, reading_tolerance_m
 
@@ -390,17 +392,18 @@ def place_in_world(
     placed: list[WorldObject] = []
     given_up = 0
     spots = _FreeSpots(world, sequence, params)
+    if params.visibility is not None and renderer is None:
+        raise ValueError("occlusion on request renders candidates: give a renderer")
+    view = None if params.visibility is None else _FirstView.of(world, sequence, params)
     for _ in range(count):
         if given_up >= params.rejection_budget:
             break
         asset = assets[int(rng.integers(len(assets)))]
         rest = choose_rest(asset, rng, params.placement.upright)
-        if params.visibility is None:
+        if view is None:
             found = spots.draw(asset, rest, placed, rng)
         else:
-            if renderer is None:
-                raise ValueError("occlusion on request renders candidates: give a renderer")
-            found = _visible_spot(spots, asset, rest, placed, rng, renderer)
+            found = _visible_spot(spots, view, asset, rest, placed, rng, renderer)
         if found is None:
             given_up += 1
         else:
@@ -462,8 +465,34 @@ class _FreeSpots:
         return None
 
 
+@dataclass(frozen=True, eq=False)
+class _FirstView:
+    """What occlusion on request in a sequence measures against: the first keyframe's camera
+    (intrinsics, camera-from-world 4x4), its occlusion reference and a key light from above."""
+
+    intrinsics: Intrinsics
+    camera_from_world: np.ndarray
+    occlusion: OcclusionReference
+    lighting: Lighting
+
+    @classmethod
+    def of(cls, world: SequenceWorld, sequence: Sequence, params: CompositeParams) -> _FirstView:
+        first = world.keyframes[0]
+        scene = sequence.frames[first].load()
+        camera_from_world = np.linalg.inv(sequence.poses[first])
+        lighting = Lighting(key_direction=tuple(camera_from_world[:3, :3] @ -world.up))
+        occlusion = occlusion_reference(scene.depth_m, params.occlusion)
+        return cls(scene.intrinsics, camera_from_world, occlusion, lighting)
+
+    def render(self, objects: list[WorldObject], renderer: Renderer) -> list[RenderedObject]:
+        """``objects`` rendered in the first keyframe."""
+        placements = frame_placements(objects, self.camera_from_world)
+        return render_objects(self.intrinsics, placements, renderer, self.lighting)
+
+
 def _visible_spot(
     spots: _FreeSpots,
+    view: _FirstView,
     asset: ObjectAsset,
     rest: RestingPose,
     placed: list[WorldObject],
@@ -471,28 +500,18 @@ def _visible_spot(
     renderer: Renderer,
 ) -> WorldObject | None:
     """place_in_world's spot for an object under occlusion on request (see there), or None."""
-    params, sequence = spots.params, spots.sequence
+    params = spots.params
     low, high = params.visibility
     target = float(rng.uniform(low, high))
-    first = spots.world.keyframes[0]
-    scene = sequence.frames[first].load()
-    camera_from_world = np.linalg.inv(sequence.poses[first])
-    occlusion = occlusion_reference(scene.depth_m, params.occlusion)
-    lighting = Lighting(key_direction=tuple(camera_from_world[:3, :3] @ -spots.world.up))
-    standing = render_objects(
-        scene.intrinsics, frame_placements(placed, camera_from_world), renderer, lighting
-    )
+    standing = view.render(placed, renderer)
     for _ in range(3):
         drawn = [spots.draw(asset, rest, placed, rng) for _ in range(params.visibility_candidates)]
         candidates = [c for c in drawn if c is not None]
         if not candidates:
             return None
-        rendered = render_objects(
-            scene.intrinsics, frame_placements(candidates, camera_from_world), renderer, lighting
-        )
         fits = []
-        for index, candidate in enumerate(rendered):
-            fractions = [v / t if t else 0.0 for v, t in visible_counts(occlusion, [*standing, candidate])]
+        for index, candidate in enumerate(view.render(candidates, renderer)):
+            fractions = [visible_fraction(*c) for c in visible_counts(view.occlusion, [*standing, candidate])]
             if all(low <= f <= high for f in fractions):
                 fits.append((abs(fractions[-1] - target), index))
         if fits:
