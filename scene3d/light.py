@@ -33,7 +33,7 @@ from scene3d.checks import is_number
 from scene3d.compose import Layer
 from scene3d.errors import excerpt
 from scene3d.geometry import SupportSurface
-from scene3d.render import Lighting, RenderedObject, Renderer
+from scene3d.render import Lighting, RenderedObject, Renderer, canvas_window, look_along
 from scene3d.scene import Scene
 
 LIGHT_MODES = ("auto", "overhead", "none")
@@ -133,11 +133,6 @@ class SceneLight:
             and is_number(self.azimuth_deg)
             and is_number(self.elevation_deg)
         )
-
-    @property
-    def lighting_direction(self) -> tuple[float, float, float]:
-        """Where the renderer's key light points (the light's travel)."""
-        return self.travel
 
 
 def horizontal_frame(down: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -466,6 +461,10 @@ than MAX_SHADOW_MAP_PX texels."""
 
 MAX_SHADOW_MAP_PX = 320
 
+UNBOUNDED_PX = 1 << 30
+"""The light camera's nominal image size: a shadow map's canvas is only its object's (see
+scene3d.render.canvas_window, which bounds canvases by the image)."""
+
 SHADOW_BIAS_M = 0.006
 """A point is in shadow only if the object stands this much nearer the light (plus two texels),
 so a surface never shadows itself by rounding."""
@@ -492,12 +491,9 @@ class ShadowMap:
 
 
 def light_rotation(travel: np.ndarray) -> np.ndarray:
-    """A (3, 3) rotation whose third column is ``travel`` (a camera looking along the light)."""
-    z = np.asarray(travel, np.float64) / np.linalg.norm(travel)
-    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    x = np.cross(helper, z)
-    x /= np.linalg.norm(x)
-    return np.stack([x, np.cross(z, x), z], axis=1)
+    """A (3, 3) rotation whose third column is ``travel``: the OpenCV camera looking along the
+    light (scene3d.render.look_along's OpenGL one, its x and z turned round)."""
+    return look_along(np.asarray(travel, np.float64))[:3, :3] * np.array([-1.0, 1.0, -1.0])
 
 
 def shadow_maps(objects: list[RenderedObject], travel: np.ndarray, renderer: Renderer) -> list[ShadowMap]:
@@ -512,9 +508,8 @@ def shadow_maps(objects: list[RenderedObject], travel: np.ndarray, renderer: Ren
         plane = local[:, :2] / local[:, 2:3]
         extent = float(np.max(plane.max(axis=0) - plane.min(axis=0))) * SHADOW_MAP_DISTANCE_M
         focal = SHADOW_MAP_DISTANCE_M / max(SHADOW_TEXEL_M, extent / MAX_SHADOW_MAP_PX)
-        low = np.floor(plane.min(axis=0) * focal) - 2
-        size = (np.ceil(plane.max(axis=0) * focal) - low + 3).astype(int)
-        intrinsics = Intrinsics(focal, focal, float(-low[0]), float(-low[1]), int(size[0]), int(size[1]))
+        unbounded = Intrinsics(focal, focal, 0.0, 0.0, UNBOUNDED_PX, UNBOUNDED_PX)
+        intrinsics = unbounded.window(*canvas_window(unbounded, local))
         light_from_camera = np.eye(4)
         light_from_camera[:3, :3] = rotation.T
         light_from_camera[:3, 3] = -rotation.T @ origin

@@ -105,8 +105,9 @@ class Renderer(Protocol):
         ...
 
 
-def _look_along(direction: np.ndarray) -> np.ndarray:
-    """A 4x4 pose whose -z axis points along ``direction`` (how pyrender aims lights)."""
+def look_along(direction: np.ndarray) -> np.ndarray:
+    """A 4x4 pose whose -z axis points along ``direction`` (how pyrender aims lights and OpenGL
+    cameras look)."""
     z = -direction / np.linalg.norm(direction)
     helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
     x = np.cross(helper, z)
@@ -249,7 +250,7 @@ class PyrenderRenderer:
         """Each job rendered alone on its own canvas, in as few passes as MAX_PASS_WIDTH_PX allows."""
         self._scene.ambient_light = np.full(3, lighting.ambient)
         self._key_light.light.intensity = lighting.key_intensity
-        self._scene.set_pose(self._key_light, _look_along(np.array(lighting.key_direction)))
+        self._scene.set_pose(self._key_light, look_along(np.array(lighting.key_direction)))
         self._head_light.light.intensity = lighting.head_intensity
         renders: list[ObjectRender] = []
         for group in pass_groups([k.width for k, _, _ in jobs]):
